@@ -1,0 +1,28 @@
+# mcmr run: one retargeting job. Every group holds one kind of setting; see README.
+defaults:
+  - sequence: high_five
+  - skeleton: cmu_mb
+  - mesh: default
+  - stiffness: paper
+  - solver: reference
+  - method: db_ws
+  - _self_
+
+# Where the motion files live: MCMR_DATA_DIR, else ./data (fill it with `mcmr data fetch`).
+data_dir: ${oc.env:MCMR_DATA_DIR,data}
+
+target:
+  # One uniform scale per character (null: all 1.0), e.g. target.scales=[2.0,1.0].
+  scales: null
+  # Optional per-bone lengths in metres: {character_name: {bone (child joint): length}}.
+  bone_lengths: null
+
+hydra:
+  run:
+    dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    name: mcmr
+    chdir: false

@@ -1,0 +1,15 @@
+# CMU trial pair 20_11 (subject A) + 21_11 (subject B): "high-five, walk". 232 frames at 120 fps
+# after the T-pose row; resampled to 60 fps -> 116 frames (paper's high-five: 110).
+name: high_five
+kind: simple  # the paper's interaction classes: simple (partial contact) or complex (whole body)
+characters:
+  - name: A
+    file: cmu_cgspeed_mb2010/20_11.bvh
+  - name: B
+    file: cmu_cgspeed_mb2010/21_11.bvh
+unit: 0.056444        # metres per CMU unit
+drop_first_frame: true  # row 0 is the converter's T-pose
+start: 0              # file frames [start, stop) after dropping row 0
+stop: null
+fps: 60
+contact: [RightHand, RightHand]  # joints of A and B that touch (the high-five)

@@ -1,0 +1,35 @@
+# The cgspeed "MotionBuilder-friendly" CMU skeleton (31 joints + 7 end sites per file).
+# Kept: 19 joints + the head's end site = 20 solver joints per character.
+name: cmu_mb
+# Dropped with their subtrees: CMU did not capture fingers and thumbs.
+drop: [LeftFingerBase, LThumb, RightFingerBase, RThumb]
+# End sites kept (as <joint>_End): the top of the head.
+end_sites: [Head]
+# Joints with a zero OFFSET (LHipJoint, RHipJoint, LowerBack, Neck, *Shoulder) coincide with
+# their parent and are merged into it.
+merge_coincident: true
+floor_height: 0.0
+# Stiffness class of every kept joint (paper: spine and hips stiff, elbows and knees loose).
+stiffness:
+  Hips: stiff
+  Spine: stiff
+  Spine1: stiff
+  Neck1: stiff
+  Head: normal
+  Head_End: normal
+  LeftUpLeg: normal
+  LeftLeg: loose        # knee
+  LeftFoot: normal
+  LeftToeBase: normal
+  RightUpLeg: normal
+  RightLeg: loose       # knee
+  RightFoot: normal
+  RightToeBase: normal
+  LeftArm: normal
+  LeftForeArm: loose    # elbow
+  LeftHand: normal
+  RightArm: normal
+  RightForeArm: loose   # elbow
+  RightHand: normal
+# End effectors (used by the contact metrics).
+end_effectors: [LeftHand, RightHand, LeftToeBase, RightToeBase, Head_End]

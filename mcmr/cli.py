@@ -1,0 +1,115 @@
+"""The ``mcmr`` command: thin wrappers that turn arguments and configs into library calls.
+
+    mcmr run [HYDRA_OVERRIDES...]     one retargeting job (or a sweep with -m), Hydra-configured
+    mcmr data fetch [--from DIR] ...  fill the data directory with the motion files
+    mcmr data list                    show the data files and whether they are present
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+from pathlib import Path
+
+from mcmr.errors import McmrError
+
+log = logging.getLogger("mcmr")
+
+
+def conf_dir() -> Path:
+    """The Hydra config directory: ``$MCMR_CONF_DIR``, else the repository's ``conf/``."""
+    env = os.environ.get("MCMR_CONF_DIR")
+    p = Path(env) if env else Path(__file__).resolve().parents[1] / "conf"
+    if not (p / "config.yaml").is_file():
+        raise McmrError(
+            f"config directory {p} has no config.yaml; install mcmr from its repository "
+            f"(pip install -e .) or set MCMR_CONF_DIR"
+        )
+    return p
+
+
+def _run_hydra(args: list[str]) -> int:
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+    from omegaconf import DictConfig
+
+    from mcmr.config import parse_run_config
+    from mcmr.pipeline import run_to_dir, write_failure
+
+    failed: list[str] = []
+
+    @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
+    def app(cfg: DictConfig) -> None:
+        out = Path(HydraConfig.get().runtime.output_dir)
+        try:
+            run = parse_run_config(cfg)
+            metrics = run_to_dir(run, out)
+        except McmrError as e:
+            write_failure(out, e)
+            log.error("job failed: %s", e)
+            print(f"mcmr run: error: {e}", file=sys.stderr)
+            failed.append(str(out))
+            return
+        log.info(
+            "%s on %s: %d frames, %.4f s/frame, bone error %.2e -> %s",
+            metrics["method"], metrics["sequence"], metrics["n_frames"],
+            metrics["t_total_per_frame"], metrics["bone_err_max"], out,
+        )
+
+    saved = sys.argv
+    sys.argv = ["mcmr run", *args]
+    try:
+        app()
+    finally:
+        sys.argv = saved
+    return 1 if failed else 0
+
+
+def _data(args: list[str]) -> int:
+    from mcmr.io.data import MANIFEST, fetch, resolve_data_dir
+
+    p = argparse.ArgumentParser(prog="mcmr data", description="Manage the motion-capture files.")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    f = sub.add_parser("fetch", help="download (or copy) every data file, checking sizes and hashes")
+    f.add_argument("--data-dir", help="target directory (default: $MCMR_DATA_DIR, else ./data)")
+    f.add_argument("--from", dest="source", metavar="DIR", help="copy from a local folder")
+    f.add_argument("--mirror", metavar="URL", help="download from URL/<path> instead of upstream")
+    f.add_argument("--force", action="store_true", help="replace files already present")
+    ls = sub.add_parser("list", help="list the data files and where they are")
+    ls.add_argument("--data-dir")
+    ns = p.parse_args(args)
+    if ns.cmd == "fetch":
+        fetch(ns.data_dir, ns.source, ns.mirror, ns.force)
+        return 0
+    root = resolve_data_dir(ns.data_dir)
+    for e in MANIFEST:
+        state = "present" if (root / e.path).is_file() else "missing"
+        print(f"{state:8} {root / e.path}  <- {e.url}")
+    return 0
+
+
+USAGE = __doc__ or ""
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(USAGE.strip())
+        return 0 if argv else 2
+    cmd, rest = argv[0], argv[1:]
+    try:
+        if cmd == "run":
+            return _run_hydra(rest)
+        if cmd == "data":
+            return _data(rest)
+    except McmrError as e:
+        print(f"mcmr {cmd}: error: {e}", file=sys.stderr)
+        return 1
+    print(f"mcmr: unknown command {cmd!r}\n\n{USAGE.strip()}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,145 @@
+"""Typed schemas of the run configuration (values live in ``conf/*.yaml``).
+
+:func:`parse_run_config` is the config gate: it merges a raw (Hydra/OmegaConf) config onto these
+schemas, so an unknown key or a wrong type is reported with its full key, and value checks run
+in the dataclasses' ``__post_init__``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from mcmr.errors import ConfigError
+from mcmr.mesh import MESH_KINDS
+from mcmr.methods import Method
+from mcmr.retarget import SolverConfig
+from mcmr.stiffness import STIFFNESS_CLASSES
+
+
+@dataclass
+class CharacterFile:
+    name: str = "?"
+    file: str = "?"
+
+
+@dataclass
+class SequenceConfig:
+    """One multi-person trial: files (relative to the data directory), range, rate, units."""
+
+    name: str = "?"
+    kind: str = "simple"
+    characters: list[CharacterFile] = field(default_factory=list)
+    unit: float = 1.0
+    drop_first_frame: bool = False
+    start: int = 0
+    stop: int | None = None
+    fps: float | None = None
+    contact: list[str] | None = None
+
+    def validate(self) -> None:
+        if len(self.characters) < 1:
+            raise ConfigError(f"sequence.characters of {self.name!r} is empty")
+        if self.unit <= 0:
+            raise ConfigError(f"sequence.unit must be > 0, got {self.unit}")
+        if self.fps is not None and self.fps <= 0:
+            raise ConfigError(f"sequence.fps must be > 0, got {self.fps}")
+        if self.start < 0 or (self.stop is not None and self.stop <= self.start):
+            raise ConfigError(
+                f"sequence.start/stop must satisfy 0 <= start < stop, got {self.start}, {self.stop}"
+            )
+
+
+@dataclass
+class SkeletonConfig:
+    """Joint selection, stiffness classes and end effectors of one source skeleton."""
+
+    name: str = "?"
+    drop: list[str] = field(default_factory=list)
+    end_sites: list[str] = field(default_factory=list)
+    merge_coincident: bool = True
+    floor_height: float = 0.0
+    stiffness: dict[str, str] = field(default_factory=dict)
+    end_effectors: list[str] = field(default_factory=list)
+
+    def validate(self) -> None:
+        for joint, cls in self.stiffness.items():
+            if cls not in STIFFNESS_CLASSES:
+                raise ConfigError(
+                    f"skeleton.stiffness.{joint}: class must be one of {STIFFNESS_CLASSES}, "
+                    f"got {cls!r}"
+                )
+
+
+@dataclass
+class MeshConfig:
+    n_neighbors: int = 12
+
+    def validate(self) -> None:
+        if self.n_neighbors < 1:
+            raise ConfigError(f"mesh.n_neighbors must be >= 1, got {self.n_neighbors}")
+
+
+@dataclass
+class StiffnessConfig:
+    weights: dict[str, Any] = field(
+        default_factory=lambda: {"stiff": 10.0, "normal": 1.0, "loose": 0.1}
+    )
+
+
+@dataclass
+class MethodConfig:
+    name: str = "db_ws"
+    label: str = "DB-WS"
+    mesh: str = "knn"
+    stiffness: bool = True
+
+    def validate(self) -> None:
+        if self.mesh not in (*MESH_KINDS, "none"):
+            raise ConfigError(
+                f"method.mesh must be one of {(*MESH_KINDS, 'none')}, got {self.mesh!r}"
+            )
+
+    def to_method(self) -> Method:
+        return Method(self.name, self.mesh, self.stiffness, self.label)
+
+
+@dataclass
+class TargetConfig:
+    scales: list[float] | None = None
+    bone_lengths: dict[str, dict[str, float]] | None = None
+
+
+@dataclass
+class RunConfig:
+    """Everything one ``mcmr run`` job needs."""
+
+    sequence: SequenceConfig = field(default_factory=SequenceConfig)
+    skeleton: SkeletonConfig = field(default_factory=SkeletonConfig)
+    mesh: MeshConfig = field(default_factory=MeshConfig)
+    stiffness: StiffnessConfig = field(default_factory=StiffnessConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    method: MethodConfig = field(default_factory=MethodConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    data_dir: str = "data"
+
+
+def parse_run_config(cfg: DictConfig | dict) -> RunConfig:
+    """Validate a raw config against :class:`RunConfig`; errors name the offending key."""
+    plain = OmegaConf.to_container(cfg, resolve=False) if isinstance(cfg, DictConfig) else cfg
+    raw = OmegaConf.create({k: v for k, v in plain.items() if k != "hydra"})
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(RunConfig), raw)
+        run: RunConfig = OmegaConf.to_object(merged)  # type: ignore[assignment]
+    except ConfigError:
+        raise
+    except OmegaConfBaseException as e:
+        key = getattr(e, "full_key", None)
+        msg = str(e).splitlines()[0]
+        raise ConfigError(f"config key {key!r}: {msg}" if key else f"config: {msg}") from None
+    for part in (run.sequence, run.skeleton, run.mesh, run.method):
+        part.validate()
+    return run

@@ -1,0 +1,41 @@
+"""The project's own error types. Every user-facing failure is one of these."""
+
+from __future__ import annotations
+
+
+class McmrError(Exception):
+    """Base class of every error mcmr raises on purpose (bad input, bad config, failed solve)."""
+
+
+class BvhError(McmrError):
+    """A BVH file cannot be read. The message names the file and line."""
+
+    def __init__(self, path: str, line: int | None, message: str) -> None:
+        where = f"{path}:{line}" if line is not None else str(path)
+        super().__init__(f"{where}: {message}")
+        self.path = path
+        self.line = line
+
+
+class DataError(McmrError):
+    """A data file is missing, corrupt, or a fetch failed."""
+
+
+class ConfigError(McmrError):
+    """A configuration value is invalid. The message names the config key."""
+
+
+class ValidationError(McmrError):
+    """Input arrays fail the scene's validation gate (shapes, NaNs, frame counts, bones)."""
+
+
+class SolverError(McmrError):
+    """The linear system is singular or the iteration diverged."""
+
+
+class ConvergenceError(SolverError):
+    """The outer iteration did not reach the bone-length tolerance; carries the diagnostics."""
+
+    def __init__(self, message: str, stats: dict | None = None) -> None:
+        super().__init__(message)
+        self.stats = stats or {}

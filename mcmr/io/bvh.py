@@ -1,0 +1,319 @@
+"""BVH reading: hierarchy and motion parsing, forward kinematics, resampling.
+
+Any channel order is accepted. Position channels are a translation added to the joint's OFFSET;
+rotation channels are composed intrinsically in the order listed (see :mod:`mcmr.conventions`).
+End sites become joints named ``<parent>_End`` (``_End2``... when a joint has several).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from mcmr.errors import BvhError
+
+_ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
+_POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
+
+
+@dataclass(frozen=True)
+class BvhData:
+    """The contents of a BVH file, in file units.
+
+    Attributes:
+        path: where it was read from (for messages).
+        names: joint names including end sites, in file order (parents first).
+        parents: (J,) parent indices, -1 for the root(s).
+        offsets: (J, 3) OFFSET of each joint, file units.
+        channels: per joint, its channel names in file order (empty for end sites).
+        channel_start: (J,) index of each joint's first channel in a frame row.
+        is_end_site: (J,) bool.
+        frame_time: seconds per frame.
+        frames: (n_frames, n_channels) raw channel values (degrees / file units).
+    """
+
+    path: str
+    names: tuple[str, ...]
+    parents: np.ndarray
+    offsets: np.ndarray
+    channels: tuple[tuple[str, ...], ...]
+    channel_start: np.ndarray
+    is_end_site: np.ndarray
+    frame_time: float
+    frames: np.ndarray
+
+    @property
+    def fps(self) -> float:
+        return 1.0 / self.frame_time
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.frames.shape[0])
+
+
+class _Lines:
+    """Non-empty lines with their 1-based line numbers; tolerates CRLF, LF and CR."""
+
+    def __init__(self, text: str, path: str) -> None:
+        self.path = path
+        self.items = [
+            (i + 1, ln.strip()) for i, ln in enumerate(text.splitlines()) if ln.strip() != ""
+        ]
+        self.pos = 0
+
+    def peek(self) -> tuple[int, str] | None:
+        return self.items[self.pos] if self.pos < len(self.items) else None
+
+    def next(self, what: str) -> tuple[int, list[str]]:
+        if self.pos >= len(self.items):
+            last = self.items[-1][0] if self.items else None
+            raise BvhError(self.path, last, f"unexpected end of file, expected {what}")
+        no, ln = self.items[self.pos]
+        self.pos += 1
+        return no, ln.split()
+
+    def fail(self, line: int, msg: str) -> BvhError:
+        return BvhError(self.path, line, msg)
+
+
+def _floats(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> list[float]:
+    if len(toks) != n:
+        raise lines.fail(line, f"{what} needs {n} numbers, got {len(toks)}")
+    try:
+        vals = [float(t) for t in toks]
+    except ValueError:
+        raise lines.fail(line, f"{what} has a non-numeric value in {toks}") from None
+    if not all(np.isfinite(vals)):
+        raise lines.fail(line, f"{what} has a non-finite value in {toks}")
+    return vals
+
+
+def parse_bvh(text: str, path: str = "<string>") -> BvhData:
+    """Parse BVH text. Raises :class:`BvhError` naming the file and line on malformed input."""
+    lines = _Lines(text, path)
+    no, toks = lines.next("HIERARCHY")
+    if toks != ["HIERARCHY"]:
+        raise lines.fail(no, f"expected 'HIERARCHY', got {' '.join(toks)!r}")
+
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[tuple[str, ...]] = []
+    end_site: list[bool] = []
+
+    def parse_joint(kind_line: int, name: str, parent: int, is_end: bool) -> None:
+        idx = len(names)
+        if is_end:
+            base = f"{names[parent]}_End"
+            name, k = base, 1
+            while name in names:
+                k += 1
+                name = f"{base}{k}"
+        elif name in names:
+            raise lines.fail(kind_line, f"duplicate joint name {name!r}")
+        names.append(name)
+        parents.append(parent)
+        offsets.append([0.0, 0.0, 0.0])
+        channels.append(())
+        end_site.append(is_end)
+        no, toks = lines.next("'{'")
+        if toks != ["{"]:
+            raise lines.fail(no, f"expected '{{' after joint {name!r}, got {' '.join(toks)!r}")
+        seen_offset = False
+        while True:
+            no, toks = lines.next(f"'}}' closing joint {name!r}")
+            key = toks[0]
+            if key == "}":
+                break
+            if key == "OFFSET":
+                offsets[idx] = _floats(lines, no, toks[1:], 3, f"OFFSET of {name!r}")
+                seen_offset = True
+            elif key == "CHANNELS" and not is_end:
+                try:
+                    count = int(toks[1])
+                except (IndexError, ValueError):
+                    raise lines.fail(no, f"CHANNELS of {name!r} needs a count") from None
+                chans = tuple(toks[2:])
+                if count != len(chans):
+                    raise lines.fail(
+                        no, f"CHANNELS of {name!r} says {count} but lists {len(chans)} names"
+                    )
+                bad = [c for c in chans if c not in _ROT and c not in _POS]
+                if bad:
+                    raise lines.fail(no, f"unknown channel {bad[0]!r} for joint {name!r}")
+                if len(set(chans)) != len(chans):
+                    raise lines.fail(no, f"repeated channel for joint {name!r}: {chans}")
+                channels[idx] = chans
+            elif key == "JOINT" and not is_end:
+                if len(toks) < 2:
+                    raise lines.fail(no, "JOINT needs a name")
+                parse_joint(no, " ".join(toks[1:]), idx, False)
+            elif key == "End" and not is_end and toks[1:2] == ["Site"]:
+                parse_joint(no, "", idx, True)
+            else:
+                raise lines.fail(no, f"unexpected {' '.join(toks)!r} in joint {name!r}")
+        if not seen_offset:
+            raise lines.fail(kind_line, f"joint {name!r} has no OFFSET")
+
+    no, toks = lines.next("ROOT")
+    if toks[0] != "ROOT" or len(toks) < 2:
+        raise lines.fail(no, f"expected 'ROOT name', got {' '.join(toks)!r}")
+    parse_joint(no, " ".join(toks[1:]), -1, False)
+    while (nxt := lines.peek()) is not None and nxt[1].split()[0] == "ROOT":
+        no, toks = lines.next("ROOT")
+        parse_joint(no, " ".join(toks[1:]), -1, False)
+
+    if lines.peek() is None:
+        raise BvhError(path, None, "missing MOTION section")
+    no, toks = lines.next("MOTION")
+    if toks != ["MOTION"]:
+        raise lines.fail(no, f"expected 'MOTION', got {' '.join(toks)!r}")
+    no, toks = lines.next("'Frames: N'")
+    if len(toks) != 2 or toks[0] != "Frames:":
+        raise lines.fail(no, f"expected 'Frames: N', got {' '.join(toks)!r}")
+    try:
+        n_frames = int(toks[1])
+    except ValueError:
+        raise lines.fail(no, f"frame count {toks[1]!r} is not an integer") from None
+    if n_frames < 0:
+        raise lines.fail(no, f"negative frame count {n_frames}")
+    no, toks = lines.next("'Frame Time: t'")
+    if len(toks) != 3 or toks[:2] != ["Frame", "Time:"]:
+        raise lines.fail(no, f"expected 'Frame Time: t', got {' '.join(toks)!r}")
+    try:
+        frame_time = float(toks[2])
+    except ValueError:
+        raise lines.fail(no, f"frame time {toks[2]!r} is not a number") from None
+    if not np.isfinite(frame_time) or frame_time <= 0:
+        raise lines.fail(no, f"frame time must be positive, got {toks[2]}")
+
+    n_ch = sum(len(c) for c in channels)
+    rows = lines.items[lines.pos :]
+    if len(rows) < n_frames:
+        last = rows[-1][0] if rows else no
+        raise lines.fail(last, f"file says {n_frames} frames but has only {len(rows)} rows")
+    if len(rows) > n_frames:
+        raise lines.fail(rows[n_frames][0], f"more rows than the {n_frames} frames declared")
+    frames = np.empty((n_frames, n_ch))
+    for k, (ln_no, ln) in enumerate(rows):
+        toks = ln.split()
+        if len(toks) != n_ch:
+            raise lines.fail(
+                ln_no, f"frame {k} has {len(toks)} values, the hierarchy has {n_ch} channels"
+            )
+        try:
+            frames[k] = [float(t) for t in toks]
+        except ValueError:
+            raise lines.fail(ln_no, f"frame {k} has a non-numeric value") from None
+    bad = ~np.isfinite(frames)
+    if bad.any():
+        k = int(np.argwhere(bad)[0, 0])
+        raise lines.fail(rows[k][0], f"frame {k} has a non-finite value")
+
+    starts = np.cumsum([0] + [len(c) for c in channels[:-1]]).astype(np.int64)
+    return BvhData(
+        path=path,
+        names=tuple(names),
+        parents=np.asarray(parents, dtype=np.int64),
+        offsets=np.asarray(offsets, dtype=np.float64),
+        channels=tuple(channels),
+        channel_start=starts,
+        is_end_site=np.asarray(end_site, dtype=bool),
+        frame_time=frame_time,
+        frames=frames,
+    )
+
+
+def read_bvh(path: str | Path) -> BvhData:
+    """Read a BVH file from disk (any of CRLF, LF or CR line endings)."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise BvhError(str(p), None, "file not found") from None
+    except OSError as e:
+        raise BvhError(str(p), None, f"cannot read: {e.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        text = raw.decode("latin-1")
+    return parse_bvh(text, str(p))
+
+
+def local_transforms(data: BvhData, unit: float = 1.0) -> tuple[Rotation, np.ndarray]:
+    """Per-frame local rotations and translations of every joint.
+
+    Returns:
+        rotations: a Rotation of shape (n_frames * J,), frame-major.
+        translations: (n_frames, J, 3) offset plus position channels, metres (times ``unit``).
+    """
+    n, J = data.n_frames, len(data.names)
+    trans = np.broadcast_to(data.offsets * unit, (n, J, 3)).copy()
+    quats = np.zeros((n, J, 4))
+    quats[..., 3] = 1.0
+    for j, chans in enumerate(data.channels):
+        if not chans:
+            continue
+        s = data.channel_start[j]
+        axes = "".join(_ROT[c] for c in chans if c in _ROT)
+        rot_cols = [s + k for k, c in enumerate(chans) if c in _ROT]
+        for k, c in enumerate(chans):
+            if c in _POS:
+                trans[:, j, _POS[c]] += data.frames[:, s + k] * unit
+        if axes:
+            # Upper-case axes = intrinsic rotations: R = R_axis0 @ R_axis1 @ R_axis2.
+            quats[:, j] = Rotation.from_euler(
+                axes, data.frames[:, rot_cols], degrees=True
+            ).as_quat()
+    return Rotation.from_quat(quats.reshape(-1, 4)), trans
+
+
+def forward_kinematics(parents: np.ndarray, rotations: Rotation, translations: np.ndarray):
+    """Global joint positions from local transforms.
+
+    Args:
+        parents: (J,) parent indices (parents precede children).
+        rotations: Rotation of shape (n*J,), frame-major local rotations.
+        translations: (n, J, 3) local translations (metres).
+
+    Returns:
+        positions (n, J, 3) and global rotation matrices (n, J, 3, 3).
+    """
+    n, J, _ = translations.shape
+    local = rotations.as_matrix().reshape(n, J, 3, 3)
+    glob = np.empty_like(local)
+    pos = np.empty((n, J, 3))
+    for j, p in enumerate(parents):
+        if p < 0:
+            glob[:, j] = local[:, j]
+            pos[:, j] = translations[:, j]
+        else:
+            glob[:, j] = glob[:, p] @ local[:, j]
+            pos[:, j] = pos[:, p] + np.einsum("nab,nb->na", glob[:, p], translations[:, j])
+    return pos, glob
+
+
+def resample_transforms(
+    rotations: Rotation, translations: np.ndarray, fps_in: float, fps_out: float
+) -> tuple[Rotation, np.ndarray]:
+    """Resample local transforms in time: slerp for rotations, linear for translations.
+
+    Output frame t sits at time t / fps_out, for all t with t / fps_out <= (n-1) / fps_in.
+    """
+    n, J, _ = translations.shape
+    t_in = np.arange(n) / fps_in
+    n_out = int(np.floor((n - 1) / fps_in * fps_out + 1e-9)) + 1
+    t_out = np.minimum(np.arange(n_out) / fps_out, t_in[-1])
+    if n == 1:
+        return rotations, translations.copy()
+    quats = rotations.as_quat().reshape(n, J, 4)
+    q_out = np.empty((n_out, J, 4))
+    tr_out = np.empty((n_out, J, 3))
+    for j in range(J):
+        q_out[:, j] = Slerp(t_in, Rotation.from_quat(quats[:, j]))(t_out).as_quat()
+        for a in range(3):
+            tr_out[:, j, a] = np.interp(t_out, t_in, translations[:, j, a])
+    return Rotation.from_quat(q_out.reshape(-1, 4)), tr_out

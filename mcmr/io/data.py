@@ -1,0 +1,187 @@
+"""The motion files the sequences use: where they live, where they come from, how to fetch them.
+
+The data directory is, in order: an explicit path, ``$MCMR_DATA_DIR``, ``./data``. Files are
+never part of the repository; ``mcmr data fetch`` fills the directory from the pinned upstream
+copies (GitHub ``una-dinosauria/cmu-mocap``) or from a local folder (``--from DIR``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import tempfile
+import urllib.error
+import urllib.request
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from mcmr.errors import DataError
+
+DATA_ENV = "MCMR_DATA_DIR"
+DEFAULT_DATA_DIR = "data"
+_UPSTREAM = "https://raw.githubusercontent.com/una-dinosauria/cmu-mocap"
+
+
+@dataclass(frozen=True)
+class DataFile:
+    """One pinned data file.
+
+    Attributes:
+        path: path inside the data directory.
+        url: pinned upstream URL (a fixed commit).
+        size: exact size in bytes.
+        sha256: upstream SHA-256 where it is known (verified); a mismatch is an error.
+        copy_sha256: SHA-256 of the copy described in SOURCES.md where upstream's is not known;
+            a mismatch is reported as a warning (upstream was never hash-verified).
+    """
+
+    path: str
+    url: str
+    size: int
+    sha256: str | None = None
+    copy_sha256: str | None = None
+
+
+MANIFEST: tuple[DataFile, ...] = (
+    DataFile(
+        "cmu_cgspeed_mb2010/18_01.bvh",
+        f"{_UPSTREAM}/09a07f54f3bbb58797325f009282d0b2048a2871/data/018/18_01.bvh",
+        233521,
+        sha256="08a783b18cb63314cefe5ea1d953377d0f02de718de4148067a8febd756bdabf",
+    ),
+    DataFile(
+        "cmu_cgspeed_mb2010/19_01.bvh",
+        f"{_UPSTREAM}/62ac0fb0ec43cff2bf66426928f4fa6682d4bbdc/019/19_01.bvh",
+        230982,
+        sha256="24770906878edfc86d17417360fa9e22edbf2aa1bc926f19dde1848f0c130304",
+    ),
+    DataFile(
+        "cmu_cgspeed_mb2010/20_11.bvh",
+        f"{_UPSTREAM}/e0cd4c298d3288de769bd4859787edc444a2ec31/20/20_11.bvh",
+        179480,
+        copy_sha256="61f2179bdca4f8114acdb1965f6eca872161734157aa805c81dd95d9edc13d51",
+    ),
+    DataFile(
+        "cmu_cgspeed_mb2010/21_11.bvh",
+        f"{_UPSTREAM}/62ac0fb0ec43cff2bf66426928f4fa6682d4bbdc/021/21_11.bvh",
+        177897,
+        copy_sha256="99afb552558aff124574f4b1193b5e155883b05370b5fde67e5e57a0ccd00c16",
+    ),
+)
+
+
+def resolve_data_dir(explicit: str | os.PathLike | None = None) -> Path:
+    """The data directory: ``explicit``, else ``$MCMR_DATA_DIR``, else ``./data``."""
+    if explicit not in (None, ""):
+        return Path(explicit).expanduser()
+    return Path(os.environ.get(DATA_ENV) or DEFAULT_DATA_DIR).expanduser()
+
+
+def locate(relpath: str, data_dir: str | os.PathLike | None = None) -> Path:
+    """Absolute path of a data file; a missing file is a :class:`DataError` saying how to fetch."""
+    root = resolve_data_dir(data_dir)
+    p = root / relpath
+    if not p.is_file():
+        raise DataError(
+            f"data file {relpath!r} not found in data directory {str(root)!r} "
+            f"(set by {'config/argument' if data_dir else DATA_ENV + ' or default'}). "
+            f"Fetch it with `mcmr data fetch --data-dir {root}` (needs the network) or copy it "
+            f"with `mcmr data fetch --from DIR --data-dir {root}`."
+        )
+    return p
+
+
+def sha256_of(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 16), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _check(entry: DataFile, path: Path, where: str) -> str | None:
+    """Raise on a size or verified-hash mismatch; return a warning for an unverified mismatch."""
+    size = path.stat().st_size
+    if size != entry.size:
+        raise DataError(f"{entry.path} from {where}: {size} bytes, expected {entry.size}")
+    digest = sha256_of(path)
+    if entry.sha256 and digest != entry.sha256:
+        raise DataError(
+            f"{entry.path} from {where}: SHA-256 {digest} does not match the pinned {entry.sha256}"
+        )
+    if entry.copy_sha256 and digest != entry.copy_sha256:
+        return (
+            f"{entry.path}: SHA-256 {digest} differs from the copy described in SOURCES.md "
+            f"({entry.copy_sha256}); upstream has no published hash, so this is not an error"
+        )
+    return None
+
+
+def _download(url: str, dest: Path, timeout: float) -> None:
+    try:
+        with urllib.request.urlopen(url, timeout=timeout) as r, open(dest, "wb") as f:
+            shutil.copyfileobj(r, f)
+    except urllib.error.HTTPError as e:
+        raise DataError(f"download of {url} failed: HTTP {e.code} {e.reason}") from None
+    except (urllib.error.URLError, OSError, TimeoutError) as e:
+        reason = getattr(e, "reason", e)
+        raise DataError(
+            f"download of {url} failed: {reason}. Without a network, copy the files with "
+            f"`mcmr data fetch --from DIR`."
+        ) from None
+
+
+def fetch(
+    data_dir: str | os.PathLike | None = None,
+    source_dir: str | os.PathLike | None = None,
+    mirror: str | None = None,
+    force: bool = False,
+    timeout: float = 60.0,
+    log: Callable[[str], None] = print,
+) -> list[Path]:
+    """Fill the data directory with every file of :data:`MANIFEST`.
+
+    Args:
+        source_dir: copy from this folder (same layout) instead of downloading.
+        mirror: download from ``mirror/<path>`` instead of the pinned upstream URLs.
+        force: replace files that are already present and valid.
+
+    Each file is written to a temporary name, checked (size, SHA-256) and only then renamed, so
+    a failed fetch never leaves a file that looks complete.
+    """
+    root = resolve_data_dir(data_dir)
+    out = []
+    for entry in MANIFEST:
+        dest = root / entry.path
+        if dest.is_file() and not force:
+            try:
+                warn = _check(entry, dest, str(dest))
+            except DataError as e:
+                raise DataError(f"{e}; remove it or pass --force to fetch it again") from None
+            log(f"ok       {entry.path} (already present)" + (f"; warning: {warn}" if warn else ""))
+            out.append(dest)
+            continue
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(dir=dest.parent, prefix=".fetch-", suffix=".part")
+        os.close(fd)
+        tmp = Path(tmp_name)
+        try:
+            if source_dir is not None:
+                src = Path(source_dir) / entry.path
+                if not src.is_file():
+                    raise DataError(f"{entry.path} is not in {source_dir}")
+                shutil.copyfile(src, tmp)
+                where = str(src)
+            else:
+                url = f"{mirror.rstrip('/')}/{entry.path}" if mirror else entry.url
+                _download(url, tmp, timeout)
+                where = url
+            warn = _check(entry, tmp, where)
+            os.replace(tmp, dest)
+        finally:
+            tmp.unlink(missing_ok=True)
+        log(f"fetched  {entry.path} <- {where}" + (f"; warning: {warn}" if warn else ""))
+        out.append(dest)
+    return out

@@ -1,0 +1,170 @@
+"""From a validated :class:`RunConfig` to files: load the scene, retarget, write the outputs.
+
+Used by ``mcmr run``; usable directly from Python. Outputs are written atomically (temporary
+name, then rename) and ``metrics.json`` last, so a directory with ``metrics.json`` is complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig
+from mcmr.io.data import locate
+from mcmr.io.motion_file import LoadOptions, load_bvh_motion
+from mcmr.joints import JointSelection
+from mcmr.retarget import RetargetResult, retarget
+from mcmr.scene import Character, Scene, make_scene
+from mcmr.stiffness import stiffness_weights
+from mcmr.targets import target_lengths
+
+OUTPUT_NPZ = "retargeted.npz"
+METRICS_JSON = "metrics.json"
+STATUS_JSON = "status.json"
+
+
+def load_scene(seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None) -> Scene:
+    """Read every character file of ``seq`` (relative to the data directory) into a scene."""
+    opts = LoadOptions(
+        unit=seq.unit,
+        drop_first_frame=seq.drop_first_frame,
+        start=seq.start,
+        stop=seq.stop,
+        fps=seq.fps,
+    )
+    sel = JointSelection(
+        drop=tuple(skel.drop),
+        end_sites=tuple(skel.end_sites),
+        merge_coincident=skel.merge_coincident,
+        source=f"skeleton config {skel.name!r}",
+    )
+    chars = [
+        Character(c.name, load_bvh_motion(locate(c.file, data_dir), opts, sel))
+        for c in seq.characters
+    ]
+    return make_scene(chars)
+
+
+def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
+    """Retarget ``scene`` as ``run`` says. Returns the result and the target bone lengths."""
+    lengths = target_lengths(scene, run.target.scales, run.target.bone_lengths)
+    method = run.method.to_method()
+    S = stiffness_weights(
+        scene.joint_names,
+        run.skeleton.stiffness,
+        run.stiffness.weights,
+        enabled=method.stiffness,
+        source=f"skeleton config {run.skeleton.name!r} (stiffness)",
+    )
+    result = retarget(
+        scene,
+        lengths,
+        method,
+        S,
+        run.solver,
+        n_neighbors=run.mesh.n_neighbors,
+        floor_height=run.skeleton.floor_height,
+    )
+    return result, lengths
+
+
+def job_metrics(run: RunConfig, scene: Scene, result: RetargetResult) -> dict[str, Any]:
+    """Flat metrics of one job: its settings, sizes, timings and solver diagnostics."""
+    scales = run.target.scales or [1.0] * scene.n_characters
+    out: dict[str, Any] = {
+        "sequence": run.sequence.name,
+        "sequence_kind": run.sequence.kind,
+        "method": run.method.name,
+        "method_label": run.method.label,
+        "mesh": run.method.mesh,
+        "stiffness": run.method.stiffness,
+        "n_neighbors": run.mesh.n_neighbors if run.method.mesh == "knn" else None,
+        "scales": ",".join(f"{s:g}" for s in scales),
+        "scale_max": float(max(scales)),
+        "fps": scene.fps,
+        "solver": run.solver.kind,
+        "morph_steps": run.solver.morph_steps,
+        "w_acc": run.solver.w_acc,
+        "acceleration": run.solver.acceleration,
+        "laplacian_target": run.solver.laplacian_target,
+    }
+    out.update({k: v for k, v in result.stats.items() if not isinstance(v, list | tuple)})
+    out["joints_per_character"] = scene.n_joints / scene.n_characters
+    return out
+
+
+def _atomic_write(path: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def write_json(path: Path, data: dict) -> None:
+    def w(tmp: str) -> None:
+        with open(tmp, "w") as f:
+            json.dump(data, f, indent=2, sort_keys=False, default=_json_default)
+            f.write("\n")
+
+    _atomic_write(path, w)
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def write_outputs(out_dir: Path, scene: Scene, result: RetargetResult, metrics: dict) -> None:
+    """Write ``retargeted.npz``, then ``metrics.json``, then ``status.json`` into ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    def w(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(
+                f,
+                positions=result.positions,
+                source=scene.positions,
+                joint_names=np.asarray(scene.joint_names),
+                parents=scene.parents,
+                character=scene.character,
+                character_names=np.asarray([c.name for c in scene.characters]),
+                fps=np.float64(scene.fps),
+            )
+
+    _atomic_write(out_dir / OUTPUT_NPZ, w)
+    write_json(out_dir / METRICS_JSON, metrics)
+    write_json(out_dir / STATUS_JSON, {"status": "ok"})
+
+
+def write_failure(out_dir: Path, error: BaseException) -> None:
+    """Record a failed job: ``status.json`` with the error; no metrics or outputs."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name in (OUTPUT_NPZ, METRICS_JSON):
+        (out_dir / name).unlink(missing_ok=True)
+    data = {"status": "failed", "error_type": type(error).__name__, "error": str(error)}
+    stats = getattr(error, "stats", None)
+    if stats:
+        data["stats"] = {k: v for k, v in stats.items() if not isinstance(v, list | tuple)}
+    if not isinstance(error, Exception) or type(error).__module__ != "mcmr.errors":
+        data["traceback"] = traceback.format_exception(error)
+    write_json(out_dir / STATUS_JSON, data)
+
+
+def run_to_dir(run: RunConfig, out_dir: str | os.PathLike) -> dict[str, Any]:
+    """Load, retarget and write one job into ``out_dir``; returns its metrics."""
+    out = Path(out_dir)
+    scene = load_scene(run.sequence, run.skeleton, run.data_dir)
+    result, _ = solve(run, scene)
+    metrics = job_metrics(run, scene, result)
+    write_outputs(out, scene, result, metrics)
+    return metrics

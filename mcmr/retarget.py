@@ -1,0 +1,254 @@
+"""Retargeting: k morph steps of the space-time problem, the outer linearisation loop, and the
+single-character (SCMR) baseline.
+
+The problem (see docs/method.md): per morph step s with bone lengths l_s,
+
+    min_x  sum_i 1/2 (M_i x_i - b_i)^T S (M_i x_i - b_i)               (deformation)
+         + w_acc/2 sum_i |x_{i-1} - 2 x_i + x_{i+1} - a_i|^2           (acceleration)
+         + w_pin/2 sum_i sum_c |x_{i,root c} - r_{i,c}(s)|^2           (translation pin)
+    s.t.  u_ab . (x_a - x_b) = l_ab  for every bone, every frame       (linearised bones)
+
+with a_i = 0 ('absolute') or the source's second difference ('relative').
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mcmr.conventions import FLOOR_HEIGHT, UP_AXIS
+from mcmr.energy import (
+    QuadraticTerm,
+    assemble,
+    bone_constraints,
+    joint_selector,
+    laplacian_operator,
+    relative_bone_error,
+    second_difference_operator,
+)
+from mcmr.errors import ConfigError, ConvergenceError, SolverError
+from mcmr.mesh import InteractionMeshes, build_meshes
+from mcmr.methods import Method
+from mcmr.scene import Scene
+from mcmr.solvers import make_solver
+from mcmr.targets import height_scales, root_targets
+
+ACCELERATION_MODES = ("absolute", "relative")
+ACCELERATION_UNITS = ("per_frame", "per_second2")
+LAPLACIAN_TARGETS = ("source", "previous_step")
+DIVERGENCE_ERR = 10.0
+"""A relative bone error above this (1000%) during the outer loop counts as divergence."""
+
+
+@dataclass
+class SolverConfig:
+    """Solver settings (values come from ``conf/solver/*.yaml``).
+
+    Attributes:
+        kind: linear solver ('reference', ...).
+        morph_steps: k, equal steps from source to target bone lengths.
+        w_acc: acceleration weight (paper: 0.2), on per-frame differences in metres by default.
+        acceleration: 'absolute' (penalise output acceleration) or 'relative' (penalise deviation
+            from the source's acceleration).
+        acceleration_units: 'per_frame' (x[i-1]-2x[i]+x[i+1], m) or 'per_second2' (divided by dt^2).
+        laplacian_target: 'previous_step' (b re-measured on the previous morph step's result;
+            default, see docs/method.md) or 'source' (b from the source frame).
+        pin_weight: weight of the soft pull of every root toward its height-scaled source trajectory
+            (removes the translation null space).
+        tol: relative bone-length tolerance reached at the final step.
+        max_iter: linearisations allowed at the final step.
+        iters_per_step: linearisations at each intermediate step.
+    """
+
+    kind: str = "reference"
+    morph_steps: int = 10
+    w_acc: float = 0.2
+    acceleration: str = "absolute"
+    acceleration_units: str = "per_frame"
+    laplacian_target: str = "previous_step"
+    pin_weight: float = 0.01
+    tol: float = 1e-6
+    max_iter: int = 100
+    iters_per_step: int = 1
+
+    def __post_init__(self) -> None:
+        checks = [
+            ("morph_steps", self.morph_steps >= 1, "an integer >= 1"),
+            ("w_acc", np.isfinite(self.w_acc) and self.w_acc >= 0, "a number >= 0"),
+            ("acceleration", self.acceleration in ACCELERATION_MODES, f"one of {ACCELERATION_MODES}"),
+            (
+                "acceleration_units",
+                self.acceleration_units in ACCELERATION_UNITS,
+                f"one of {ACCELERATION_UNITS}",
+            ),
+            (
+                "laplacian_target",
+                self.laplacian_target in LAPLACIAN_TARGETS,
+                f"one of {LAPLACIAN_TARGETS}",
+            ),
+            ("pin_weight", np.isfinite(self.pin_weight) and self.pin_weight > 0, "a number > 0"),
+            ("tol", np.isfinite(self.tol) and self.tol > 0, "a number > 0"),
+            ("max_iter", self.max_iter >= 1, "an integer >= 1"),
+            ("iters_per_step", self.iters_per_step >= 1, "an integer >= 1"),
+        ]
+        for key, ok, want in checks:
+            if not ok:
+                raise ConfigError(f"solver.{key} must be {want}, got {getattr(self, key)!r}")
+
+
+@dataclass
+class RetargetResult:
+    """Output of a retargeting run.
+
+    Attributes:
+        positions: (n, m, 3) retargeted positions, metres.
+        stats: flat diagnostics (times in seconds, iterations, bone error, convergence).
+        meshes: the interaction meshes used (None for the baseline).
+    """
+
+    positions: np.ndarray
+    stats: dict = field(default_factory=dict)
+    meshes: InteractionMeshes | None = None
+
+
+def scmr_retarget(
+    scene: Scene, lengths: np.ndarray, floor_height: float = FLOOR_HEIGHT
+) -> RetargetResult:
+    """Each character alone: bone directions kept, lengths set, root height scaled about the floor.
+
+    Interactions are ignored. Bone lengths are exact by construction.
+    """
+    t0 = time.perf_counter()
+    scale = height_scales(scene, lengths)
+    out = np.empty_like(scene.positions)
+    out[:, scene.roots] = root_targets(scene, scale, floor_height)
+    src = scene.positions
+    for b, (j, p) in enumerate(scene.bones):  # parents precede children
+        d = src[:, j] - src[:, p]
+        out[:, j] = out[:, p] + lengths[b] * d / np.linalg.norm(d, axis=-1, keepdims=True)
+    t = time.perf_counter() - t0
+    err = relative_bone_error(out, scene.bones, lengths)
+    stats = _base_stats(scene, 0.0, t, 0, float(err.max()), True)
+    stats["mean_connections"] = 0.0
+    return RetargetResult(out, stats, None)
+
+
+def _base_stats(scene: Scene, t_pre: float, t_ret: float, iters: int, err: float, ok: bool):
+    n = scene.n_frames
+    return {
+        "n_frames": n,
+        "n_joints": scene.n_joints,
+        "n_characters": scene.n_characters,
+        "t_pre": t_pre,
+        "t_retarget": t_ret,
+        "t_pre_per_frame": t_pre / n,
+        "t_retarget_per_frame": t_ret / n,
+        "t_total_per_frame": (t_pre + t_ret) / n,
+        "iterations": iters,
+        "bone_err_max": err,
+        "converged": bool(ok),
+    }
+
+
+def retarget(
+    scene: Scene,
+    lengths: np.ndarray,
+    method: Method,
+    stiffness: np.ndarray | None = None,
+    solver: SolverConfig | None = None,
+    n_neighbors: int = 12,
+    floor_height: float = FLOOR_HEIGHT,
+    raise_on_failure: bool = True,
+) -> RetargetResult:
+    """Retarget ``scene`` to the target bone ``lengths`` (B,) with ``method``.
+
+    Args:
+        stiffness: (m, 3) per-joint, per-axis weights (ignored unless ``method.stiffness``).
+        solver: solver settings (defaults: the paper's).
+        n_neighbors: N of the distance-based mesh.
+        raise_on_failure: raise :class:`ConvergenceError` when the tolerance is not reached
+            (otherwise return the result with ``stats['converged'] = False``).
+
+    Raises:
+        SolverError: singular system or divergence. ConvergenceError: see above.
+    """
+    cfg = solver or SolverConfig()
+    lengths = np.asarray(lengths, dtype=np.float64)
+    if lengths.shape != (len(scene.bones),) or not np.all(lengths > 0):
+        raise ConfigError(
+            f"target lengths must be {len(scene.bones)} positive values, got shape {lengths.shape}"
+        )
+    if method.is_baseline:
+        return scmr_retarget(scene, lengths, floor_height)
+    n, m = scene.n_frames, scene.n_joints
+    V = scene.positions
+
+    t0 = time.perf_counter()
+    meshes, _ = build_meshes(V, method.mesh, n_neighbors)
+    t_pre = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    S = stiffness if (method.stiffness and stiffness is not None) else np.ones((m, 3))
+    if S.shape != (m, 3):
+        raise ConfigError(f"stiffness weights must be ({m}, 3), got {S.shape}")
+    v = V.ravel()
+    L = laplacian_operator(meshes, V)
+    lap = QuadraticTerm("laplacian", L, np.tile(S.ravel(), n), L @ v)
+    dt = 1.0 / scene.fps if cfg.acceleration_units == "per_second2" else None
+    D = second_difference_operator(n, m, dt)
+    acc_target = D @ v if cfg.acceleration == "relative" else np.zeros(D.shape[0])
+    acc = QuadraticTerm("acceleration", D, np.full(D.shape[0], cfg.w_acc), acc_target)
+    P = joint_selector(scene.roots, n, m)
+    pin = QuadraticTerm("pin", P, np.full(P.shape[0], cfg.pin_weight), P @ v)
+    Q, _ = assemble([lap, acc, pin])
+    lin = make_solver(cfg.kind)
+    lin.prepare(Q)
+    c_fixed = acc.rhs()
+
+    final_scale = height_scales(scene, lengths)
+    src_len = scene.source_lengths
+    x = V.copy()
+    iters = 0
+    err = float("inf")
+    step_errors = []
+    for s in range(1, cfg.morph_steps + 1):
+        frac = s / cfg.morph_steps
+        l_s = src_len + frac * (lengths - src_len)
+        r_s = root_targets(scene, 1.0 + frac * (final_scale - 1.0), floor_height)
+        if cfg.laplacian_target == "previous_step" and s > 1:
+            lap = lap.with_target(L @ x.ravel())
+        c = lap.rhs() + c_fixed + pin.with_target(r_s.ravel()).rhs()
+        last = s == cfg.morph_steps
+        budget = cfg.max_iter if last else cfg.iters_per_step
+        for _ in range(budget):
+            H, h = bone_constraints(x, scene.bones, l_s)
+            xf, _ = lin.solve(c, H, h)
+            x = xf.reshape(n, m, 3)
+            iters += 1
+            err = float(relative_bone_error(x, scene.bones, l_s).max())
+            if not np.isfinite(err) or err > DIVERGENCE_ERR:
+                raise SolverError(
+                    f"the outer iteration diverged at morph step {s}/{cfg.morph_steps}, "
+                    f"iteration {iters}: relative bone error {err:.3g}"
+                )
+            if last and err < cfg.tol:
+                break
+        step_errors.append(err)
+    t_ret = time.perf_counter() - t0
+    ok = err < cfg.tol
+    stats = _base_stats(scene, t_pre, t_ret, iters, err, ok)
+    stats.update(
+        mean_connections=meshes.mean_connections,
+        solver=lin.name,
+        morph_steps=cfg.morph_steps,
+        step_bone_err=step_errors,
+    )
+    if not ok and raise_on_failure:
+        raise ConvergenceError(
+            f"bone lengths did not converge: relative error {err:.3g} > tol {cfg.tol:g} after "
+            f"{cfg.max_iter} iterations at the final step (raise solver.max_iter?)",
+            stats,
+        )
+    return RetargetResult(x, stats, meshes)

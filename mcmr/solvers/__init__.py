@@ -1,0 +1,20 @@
+"""Linear solvers for the equality-constrained quadratic problem, one interface, chosen by name."""
+
+from __future__ import annotations
+
+from mcmr.errors import ConfigError
+from mcmr.solvers.base import KKTSolver
+from mcmr.solvers.reference import ReferenceSolver
+
+SOLVERS: dict[str, type[KKTSolver]] = {"reference": ReferenceSolver}
+
+
+def make_solver(kind: str) -> KKTSolver:
+    """A fresh solver of the given kind ('reference', ...)."""
+    try:
+        return SOLVERS[kind]()
+    except KeyError:
+        raise ConfigError(f"solver.kind must be one of {sorted(SOLVERS)}, got {kind!r}") from None
+
+
+__all__ = ["KKTSolver", "make_solver", "SOLVERS"]
