@@ -104,6 +104,7 @@ def delaunay_edges(points: np.ndarray, frame: int | None = None) -> np.ndarray:
         code = np.unique(pairs[:, 0] * u + pairs[:, 1])
         und = np.stack([code // u, code % u], axis=1)
     if u == m:
+        und = first[und]  # unique-point index -> joint index
         edges = np.concatenate([und, und[:, ::-1]])
     else:
         # Map unique-point edges back to joints: every joint of a point links to every joint of

@@ -1,0 +1,143 @@
+"""The sparse assembly against dense, loop-built references on a tiny problem."""
+
+import numpy as np
+import pytest
+from helpers import two_sticks
+
+from mcmr.energy import (
+    QuadraticTerm,
+    assemble,
+    bone_constraints,
+    joint_selector,
+    laplacian_operator,
+    second_difference_operator,
+)
+from mcmr.mesh import build_meshes
+from mcmr.solvers.reference import ReferenceSolver
+
+N_FRAMES = 4
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    scene = two_sticks(N_FRAMES)
+    meshes, _ = build_meshes(scene.positions, "knn", 4)
+    return scene, meshes
+
+
+def dense_laplacian(scene, meshes):
+    n, m = scene.n_frames, scene.n_joints
+    A = np.zeros((3 * m * n, 3 * m * n))
+    for i in range(n):
+        p = scene.positions[i]
+        for j in range(m):
+            nb = [k for (jj, k) in meshes.edges[i] if jj == j]
+            inv = np.array([1.0 / np.linalg.norm(p[j] - p[k]) for k in nb])
+            w = inv / inv.sum()
+            for a in range(3):
+                r = (i * m + j) * 3 + a
+                A[r, r] += 1.0
+                for k, wk in zip(nb, w, strict=True):
+                    A[r, (i * m + k) * 3 + a] -= wk
+    return A
+
+
+def dense_second_difference(n, m):
+    D = np.zeros((3 * m * (n - 2), 3 * m * n))
+    for i in range(1, n - 1):
+        for q in range(3 * m):
+            r = (i - 1) * 3 * m + q
+            D[r, (i - 1) * 3 * m + q] = 1
+            D[r, i * 3 * m + q] = -2
+            D[r, (i + 1) * 3 * m + q] = 1
+    return D
+
+
+def test_laplacian_operator_equals_dense(tiny):
+    scene, meshes = tiny
+    L = laplacian_operator(meshes, scene.positions).toarray()
+    np.testing.assert_allclose(L, dense_laplacian(scene, meshes), atol=1e-13)
+
+
+def test_second_difference_equals_dense():
+    np.testing.assert_array_equal(
+        second_difference_operator(5, 3).toarray(), dense_second_difference(5, 3)
+    )
+    np.testing.assert_allclose(
+        second_difference_operator(5, 3, dt=0.5).toarray(), dense_second_difference(5, 3) * 4
+    )
+
+
+def test_assembled_system_equals_dense(tiny):
+    scene, meshes = tiny
+    n, m = scene.n_frames, scene.n_joints
+    rng = np.random.default_rng(1)
+    v = scene.positions.ravel()
+    s = rng.uniform(0.1, 10, size=(m, 3))
+    L = laplacian_operator(meshes, scene.positions)
+    D = second_difference_operator(n, m)
+    P = joint_selector(scene.roots, n, m)
+    r = rng.normal(size=P.shape[0])
+    terms = [
+        QuadraticTerm("lap", L, np.tile(s.ravel(), n), L @ v),
+        QuadraticTerm("acc", D, np.full(D.shape[0], 0.2), np.zeros(D.shape[0])),
+        QuadraticTerm("pin", P, np.full(P.shape[0], 0.01), r),
+    ]
+    Q, c = assemble(terms)
+    Ld = dense_laplacian(scene, meshes)
+    Dd = dense_second_difference(n, m)
+    Pd = np.zeros((3 * n * 2, 3 * m * n))
+    row = 0
+    for i in range(n):
+        for j in scene.roots:
+            for a in range(3):
+                Pd[row, (i * m + j) * 3 + a] = 1
+                row += 1
+    Sd = np.diag(np.tile(s.ravel(), n))
+    Qd = Ld.T @ Sd @ Ld + 0.2 * Dd.T @ Dd + 0.01 * Pd.T @ Pd
+    cd = Ld.T @ Sd @ (Ld @ v) + 0.01 * Pd.T @ r
+    np.testing.assert_allclose(Q.toarray(), Qd, atol=1e-10)
+    np.testing.assert_allclose(c, cd, atol=1e-10)
+    # Energy value: E(x) = sum of terms = 1/2 x'Qx - c'x + const.
+    x = v + rng.normal(scale=0.1, size=v.shape)
+    e = sum(t.value(x) for t in terms) - sum(t.value(np.zeros_like(x)) for t in terms)
+    assert e == pytest.approx(0.5 * x @ (Qd @ x) - cd @ x, rel=1e-10)
+
+
+def test_bone_jacobian_is_the_derivative_of_length(tiny):
+    scene, _ = tiny
+    rng = np.random.default_rng(2)
+    x = scene.positions + rng.normal(scale=0.05, size=scene.positions.shape)
+    H, h = bone_constraints(x, scene.bones, scene.source_lengths)
+    b = scene.bones
+    length = lambda y: np.linalg.norm(y[:, b[:, 0]] - y[:, b[:, 1]], axis=-1).ravel()  # noqa: E731
+    # |d| is homogeneous of degree one, so H x equals the current lengths exactly.
+    np.testing.assert_allclose(H @ x.ravel(), length(x), rtol=1e-12)
+    eps = 1e-6
+    dx = rng.normal(size=x.shape)
+    fd = (length(x + eps * dx) - length(x - eps * dx)) / (2 * eps)
+    np.testing.assert_allclose(H @ dx.ravel(), fd, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(h, np.tile(scene.source_lengths, N_FRAMES))
+
+
+def test_solution_satisfies_kkt_and_linearised_constraints(tiny):
+    scene, meshes = tiny
+    n, m = scene.n_frames, scene.n_joints
+    v = scene.positions.ravel()
+    L = laplacian_operator(meshes, scene.positions)
+    D = second_difference_operator(n, m)
+    P = joint_selector(scene.roots, n, m)
+    Q, c = assemble(
+        [
+            QuadraticTerm("lap", L, np.ones(L.shape[0]), L @ v),
+            QuadraticTerm("acc", D, np.full(D.shape[0], 0.2), np.zeros(D.shape[0])),
+            QuadraticTerm("pin", P, np.full(P.shape[0], 0.01), P @ v),
+        ]
+    )
+    H, h = bone_constraints(scene.positions, scene.bones, 1.5 * scene.source_lengths)
+    solver = ReferenceSolver()
+    solver.prepare(Q)
+    x, lam = solver.solve(c, H, h)
+    np.testing.assert_allclose(H @ x, h, atol=1e-10)
+    np.testing.assert_allclose(Q @ x + H.T @ lam, c, atol=1e-9)
+    assert not np.allclose(x, v)  # the constraints moved it
