@@ -1,8 +1,8 @@
 """The ``mcmr`` command: thin wrappers that turn arguments and configs into library calls.
 
-    mcmr run [HYDRA_OVERRIDES...]     one retargeting job (or a sweep with -m), Hydra-configured
-    mcmr data fetch [--from DIR] ...  fill the data directory with the motion files
-    mcmr data list                    show the data files and whether they are present
+mcmr run [HYDRA_OVERRIDES...]     one retargeting job (or a sweep with -m), Hydra-configured
+mcmr data fetch [--from DIR] ...  fill the data directory with the motion files
+mcmr data list                    show the data files and whether they are present
 """
 
 from __future__ import annotations
@@ -54,8 +54,12 @@ def _run_hydra(args: list[str]) -> int:
             return
         log.info(
             "%s on %s: %d frames, %.4f s/frame, bone error %.2e -> %s",
-            metrics["method"], metrics["sequence"], metrics["n_frames"],
-            metrics["t_total_per_frame"], metrics["bone_err_max"], out,
+            metrics["method"],
+            metrics["sequence"],
+            metrics["n_frames"],
+            metrics["t_total_per_frame"],
+            metrics["bone_err_max"],
+            out,
         )
 
     saved = sys.argv
@@ -72,7 +76,9 @@ def _data(args: list[str]) -> int:
 
     p = argparse.ArgumentParser(prog="mcmr data", description="Manage the motion-capture files.")
     sub = p.add_subparsers(dest="cmd", required=True)
-    f = sub.add_parser("fetch", help="download (or copy) every data file, checking sizes and hashes")
+    f = sub.add_parser(
+        "fetch", help="download (or copy) every data file, checking sizes and hashes"
+    )
     f.add_argument("--data-dir", help="target directory (default: $MCMR_DATA_DIR, else ./data)")
     f.add_argument("--from", dest="source", metavar="DIR", help="copy from a local folder")
     f.add_argument("--mirror", metavar="URL", help="download from URL/<path> instead of upstream")

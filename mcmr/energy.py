@@ -70,7 +70,7 @@ def laplacian_operator(meshes: InteractionMeshes, positions: np.ndarray) -> sp.c
 
 
 def second_difference_operator(n: int, m: int, dt: float | None = None) -> sp.csr_matrix:
-    """D, (3m(n-2), 3mn): rows x[i-1] - 2 x[i] + x[i+1] for i = 1..n-2 (divided by dt^2 if given)."""
+    """D, (3m(n-2), 3mn): rows x[i-1] - 2 x[i] + x[i+1], i = 1..n-2 (over dt^2 if given)."""
     if n < 3:
         return sp.csr_matrix((0, 3 * m * n))
     d1 = sp.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(n - 2, n))
@@ -85,7 +85,9 @@ def joint_selector(joints: np.ndarray, n: int, m: int) -> sp.csr_matrix:
     j = np.tile(np.repeat(joints, 3), n)
     a = np.tile(np.arange(3), n * k)
     cols = flat_index(f, j, a, m)
-    return sp.csr_matrix((np.ones(len(cols)), (np.arange(len(cols)), cols)), shape=(len(cols), 3 * m * n))
+    return sp.csr_matrix(
+        (np.ones(len(cols)), (np.arange(len(cols)), cols)), shape=(len(cols), 3 * m * n)
+    )
 
 
 def bone_constraints(

@@ -56,9 +56,7 @@ def select_joints(
     for key, lst in (("drop", selection.drop), ("end_sites", selection.end_sites)):
         unknown = [x for x in lst if x not in known]
         if unknown:
-            raise ConfigError(
-                f"{selection.source}: {key} names joints not in the file: {unknown}"
-            )
+            raise ConfigError(f"{selection.source}: {key} names joints not in the file: {unknown}")
     keep = np.ones(J, dtype=bool)
     dropped = set(selection.drop)
     for j in range(J):

@@ -118,8 +118,7 @@ def delaunay_edges(points: np.ndarray, frame: int | None = None) -> np.ndarray:
     deg = np.bincount(edges[:, 0], minlength=m)
     if (deg == 0).any():
         raise ValidationError(
-            f"Delaunay mesh left joint {int(np.flatnonzero(deg == 0)[0])} without "
-            f"neighbours{where}"
+            f"Delaunay mesh left joint {int(np.flatnonzero(deg == 0)[0])} without neighbours{where}"
         )
     order = np.lexsort((edges[:, 1], edges[:, 0]))
     return edges[order]

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mcmr.conventions import FLOOR_HEIGHT, UP_AXIS
+from mcmr.conventions import FLOOR_HEIGHT
 from mcmr.energy import (
     QuadraticTerm,
     assemble,
@@ -77,7 +77,11 @@ class SolverConfig:
         checks = [
             ("morph_steps", self.morph_steps >= 1, "an integer >= 1"),
             ("w_acc", np.isfinite(self.w_acc) and self.w_acc >= 0, "a number >= 0"),
-            ("acceleration", self.acceleration in ACCELERATION_MODES, f"one of {ACCELERATION_MODES}"),
+            (
+                "acceleration",
+                self.acceleration in ACCELERATION_MODES,
+                f"one of {ACCELERATION_MODES}",
+            ),
             (
                 "acceleration_units",
                 self.acceleration_units in ACCELERATION_UNITS,

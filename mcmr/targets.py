@@ -28,7 +28,9 @@ def target_lengths(
         scales = [1.0] * C
     scales = list(scales)
     if len(scales) != C:
-        raise ConfigError(f"target.scales has {len(scales)} values but the scene has {C} characters")
+        raise ConfigError(
+            f"target.scales has {len(scales)} values but the scene has {C} characters"
+        )
     for c, s in enumerate(scales):
         if not (isinstance(s, int | float) and np.isfinite(s) and s > 0):
             raise ConfigError(f"target.scales[{c}] must be a positive number, got {s!r}")
@@ -40,7 +42,8 @@ def target_lengths(
         c = names.index(cname)
         for bname, L in table.items():
             hit = [
-                b for b in np.flatnonzero(scene.bone_character == c)
+                b
+                for b in np.flatnonzero(scene.bone_character == c)
                 if scene.joint_names[scene.bones[b, 0]] == bname
             ]
             if not hit:
@@ -64,9 +67,7 @@ def height_scales(scene: Scene, lengths: np.ndarray) -> np.ndarray:
     return tgt / src
 
 
-def root_targets(
-    scene: Scene, scale: np.ndarray, floor_height: float = FLOOR_HEIGHT
-) -> np.ndarray:
+def root_targets(scene: Scene, scale: np.ndarray, floor_height: float = FLOOR_HEIGHT) -> np.ndarray:
     """(n, C, 3) each root's source trajectory with its height above the floor scaled.
 
     "Scaled about the ground": horizontal motion kept, height multiplied by ``scale[c]``.

@@ -14,8 +14,14 @@ PARENTS = np.array([-1, 0, 1, 1, 0, 4])
 OFFSETS = np.array(
     [[0, 1.0, 0], [0, 0.5, 0], [0, 0.3, 0.05], [0.4, 0, 0.1], [0.1, -0.45, 0.02], [0, -0.45, 0.05]]
 )
-CLASSES = {"Hips": "stiff", "Spine": "stiff", "Head": "normal", "Hand": "normal",
-           "Knee": "loose", "Foot": "normal"}
+CLASSES = {
+    "Hips": "stiff",
+    "Spine": "stiff",
+    "Head": "normal",
+    "Hand": "normal",
+    "Knee": "loose",
+    "Foot": "normal",
+}
 
 
 def _rot_y(a: np.ndarray) -> np.ndarray:

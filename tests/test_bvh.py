@@ -97,8 +97,9 @@ def test_zero_offset_joint_is_merged():
 
 
 def test_real_file_joint_selection(data_dir):
-    sel = JointSelection(drop=("LeftFingerBase", "LThumb", "RightFingerBase", "RThumb"),
-                         end_sites=("Head",))
+    sel = JointSelection(
+        drop=("LeftFingerBase", "LThumb", "RightFingerBase", "RThumb"), end_sites=("Head",)
+    )
     d = read_bvh(data_dir / "cmu_cgspeed_mb2010/20_11.bvh")
     assert len(d.names) == 38 and d.frames.shape == (233, 96)
     m = motion_from_bvh(d, LoadOptions(unit=0.056444, drop_first_frame=True, fps=60), sel)
@@ -117,12 +118,16 @@ def test_real_file_joint_selection(data_dir):
     [
         (lambda s: s.replace("CHANNELS 3 Xrotation", "CHANNELS 4 Xrotation"), "says 4 but lists 3"),
         (lambda s: s.replace("0 0 0 90 90 0  0 0 0  0 0 0\r\n", ""), "only 2 rows"),
-        (lambda s: s.replace("0 0 0 90 90 0  0 0 0  0 0 0\r\n", "0 0 0 90\r\n"),
-         "bad.bvh:26: frame 2 has 4 values"),
+        (
+            lambda s: s.replace("0 0 0 90 90 0  0 0 0  0 0 0\r\n", "0 0 0 90\r\n"),
+            "bad.bvh:26: frame 2 has 4 values",
+        ),
         (lambda s: s.replace("0 0 0 0 0 0  0 90 0", "0 0 0 0 0 0  0 x 0"), "non-numeric"),
         (lambda s: s.split("MOTION")[0], "missing MOTION"),
-        (lambda s: s.replace("1 2 3 90 0 0  0 0 0  0 0 0", "1 2 3 90 0 0  0 0 0  0 0"),
-         "frame 0 has 11 values"),
+        (
+            lambda s: s.replace("1 2 3 90 0 0  0 0 0  0 0 0", "1 2 3 90 0 0  0 0 0  0 0"),
+            "frame 0 has 11 values",
+        ),
         (lambda s: s.replace("Frame Time: 0.5", "Frame Time: -1"), "frame time must be positive"),
     ],
 )

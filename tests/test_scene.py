@@ -14,9 +14,16 @@ def test_stacked_scene():
     assert list(s.roots) == [0, 6]
     assert s.parents[7] == 6 and s.parents[6] == -1
     assert s.bones.shape == (10, 2)
-    np.testing.assert_allclose(s.source_lengths[:5], [0.5, np.hypot(0.3, 0.05),
-                               np.linalg.norm([0.4, 0, 0.1]), np.linalg.norm([0.1, -0.45, 0.02]),
-                               np.hypot(0.45, 0.05)])
+    np.testing.assert_allclose(
+        s.source_lengths[:5],
+        [
+            0.5,
+            np.hypot(0.3, 0.05),
+            np.linalg.norm([0.4, 0, 0.1]),
+            np.linalg.norm([0.1, -0.45, 0.02]),
+            np.hypot(0.45, 0.05),
+        ],
+    )
 
 
 def test_frame_count_mismatch():

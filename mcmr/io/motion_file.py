@@ -44,9 +44,7 @@ def motion_from_bvh(data: BvhData, options: LoadOptions, selection: JointSelecti
             f"{where}: frame range [{options.start}, {stop}) is outside the file's {n_avail} "
             f"frames{' (after dropping the T-pose row)' if first else ''}"
         )
-    sub = BvhData(
-        **{**data.__dict__, "frames": data.frames[first + options.start : first + stop]}
-    )
+    sub = BvhData(**{**data.__dict__, "frames": data.frames[first + options.start : first + stop]})
     rot, trans = local_transforms(sub, options.unit)
     fps = data.fps
     if options.fps is not None:
@@ -57,7 +55,11 @@ def motion_from_bvh(data: BvhData, options: LoadOptions, selection: JointSelecti
         fps = float(options.fps)
     positions, _ = forward_kinematics(data.parents, rot, trans)
     skel, pos = select_joints(
-        data.names, data.parents, data.offsets * options.unit, data.is_end_site, positions,
+        data.names,
+        data.parents,
+        data.offsets * options.unit,
+        data.is_end_site,
+        positions,
         selection,
     )
     return Motion(skeleton=skel, positions=pos, fps=fps)

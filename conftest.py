@@ -14,7 +14,7 @@ REAL_FILES = (
     "cmu_cgspeed_mb2010/20_11.bvh",
     "cmu_cgspeed_mb2010/21_11.bvh",
 )
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parent
 
 
 @pytest.fixture(scope="session")
