@@ -140,3 +140,10 @@ def test_malformed_input_names_file_and_line(mutate, needle):
 def test_missing_file():
     with pytest.raises(BvhError, match="nope.bvh: file not found"):
         read_bvh("nope.bvh")
+
+
+def test_rounded_frame_time_snaps_to_integer_rate():
+    d = parse_bvh(SYNTH.replace("Frame Time: 0.5", "Frame Time: .0083333"), "cmu.bvh")
+    assert d.fps == 120.0
+    d = parse_bvh(SYNTH.replace("Frame Time: 0.5", "Frame Time: 0.0123"), "odd.bvh")
+    assert d.fps == pytest.approx(1 / 0.0123)

@@ -40,6 +40,7 @@ def test_sequences_have_paper_sized_frame_counts(conf_dir, data_dir):
         scene = load_scene(run.sequence, run.skeleton, run.data_dir)
         assert 85 <= scene.n_frames <= 255
         assert scene.n_characters == 2 and scene.n_joints == 40 and scene.fps == 60
+        assert scene.n_frames == {"high_five": 116, "handshake": 152}[seq]
 
 
 @pytest.mark.parametrize("name", list(METHODS))

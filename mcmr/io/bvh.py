@@ -47,7 +47,14 @@ class BvhData:
 
     @property
     def fps(self) -> float:
-        return 1.0 / self.frame_time
+        """Frame rate; snapped to the nearest integer when within 0.01% of it.
+
+        Files store a rounded frame time (CMU: ``.0083333`` for 120 Hz), which would otherwise
+        make resampling interpolate between nearly coincident frames.
+        """
+        raw = 1.0 / self.frame_time
+        near = round(raw)
+        return float(near) if near > 0 and abs(raw - near) <= 1e-4 * near else raw
 
     @property
     def n_frames(self) -> int:
