@@ -6,6 +6,7 @@ defaults:
   - stiffness: paper
   - solver: reference
   - method: db_ws
+  - metrics: default
   - _self_
 
 # Where the motion files live: MCMR_DATA_DIR, else ./data (fill it with `mcmr data fetch`).

@@ -16,6 +16,7 @@ from omegaconf.errors import OmegaConfBaseException
 from mcmr.errors import ConfigError
 from mcmr.mesh import MESH_KINDS
 from mcmr.methods import Method
+from mcmr.metrics import MetricsSpec
 from mcmr.retarget import SolverConfig
 from mcmr.stiffness import STIFFNESS_CLASSES
 
@@ -64,6 +65,9 @@ class SkeletonConfig:
     floor_height: float = 0.0
     stiffness: dict[str, str] = field(default_factory=dict)
     end_effectors: list[str] = field(default_factory=list)
+    spine: list[str] = field(default_factory=list)
+    feet: list[str] = field(default_factory=list)
+    bone_class: dict[str, str] = field(default_factory=dict)
 
     def validate(self) -> None:
         for joint, cls in self.stiffness.items():
@@ -108,6 +112,37 @@ class MethodConfig:
 
 
 @dataclass
+class MetricsConfig:
+    """Thresholds of the quality metrics and capsule radii per bone class (metres)."""
+
+    interaction_threshold: float = 0.3
+    contact_threshold: float = 0.2
+    penetration_depth: float = 0.01
+    planted_speed: float = 0.2
+    planted_height: float = 0.1
+    capsule_radius: dict[str, float] = field(default_factory=dict)
+
+    def validate(self) -> None:
+        self.to_spec(SkeletonConfig())
+
+    def to_spec(self, skel: SkeletonConfig) -> MetricsSpec:
+        return MetricsSpec(
+            stiffness=dict(skel.stiffness),
+            end_effectors=tuple(skel.end_effectors),
+            spine=tuple(skel.spine),
+            feet=tuple(skel.feet),
+            bone_class=dict(skel.bone_class),
+            radius=dict(self.capsule_radius),
+            interaction_threshold=self.interaction_threshold,
+            contact_threshold=self.contact_threshold,
+            penetration_depth=self.penetration_depth,
+            planted_speed=self.planted_speed,
+            planted_height=self.planted_height,
+            floor_height=skel.floor_height,
+        )
+
+
+@dataclass
 class TargetConfig:
     scales: list[float] | None = None
     bone_lengths: dict[str, dict[str, float]] | None = None
@@ -124,6 +159,7 @@ class RunConfig:
     solver: SolverConfig = field(default_factory=SolverConfig)
     method: MethodConfig = field(default_factory=MethodConfig)
     target: TargetConfig = field(default_factory=TargetConfig)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
     data_dir: str = "data"
 
 
@@ -140,6 +176,6 @@ def parse_run_config(cfg: DictConfig | dict) -> RunConfig:
         key = getattr(e, "full_key", None)
         msg = str(e).splitlines()[0]
         raise ConfigError(f"config key {key!r}: {msg}" if key else f"config: {msg}") from None
-    for part in (run.sequence, run.skeleton, run.mesh, run.method):
+    for part in (run.sequence, run.skeleton, run.mesh, run.method, run.metrics):
         part.validate()
     return run

@@ -19,6 +19,7 @@ from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig
 from mcmr.io.data import locate
 from mcmr.io.motion_file import LoadOptions, load_bvh_motion
 from mcmr.joints import JointSelection
+from mcmr.metrics import Skeletons, compute_metrics
 from mcmr.retarget import RetargetResult, retarget
 from mcmr.scene import Character, Scene, make_scene
 from mcmr.stiffness import stiffness_weights
@@ -74,8 +75,17 @@ def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
     return result, lengths
 
 
-def job_metrics(run: RunConfig, scene: Scene, result: RetargetResult) -> dict[str, Any]:
-    """Flat metrics of one job: its settings, sizes, timings and solver diagnostics."""
+def quality_metrics(run: RunConfig, scene: Scene, result: RetargetResult, lengths) -> dict:
+    """The quality metrics of ``result`` (positions only; see :mod:`mcmr.metrics`)."""
+    sk = Skeletons(scene.joint_names, scene.parents, scene.character)
+    spec = run.metrics.to_spec(run.skeleton)
+    return compute_metrics(result.positions, scene.positions, scene.fps, sk, lengths, spec)
+
+
+def job_metrics(
+    run: RunConfig, scene: Scene, result: RetargetResult, quality: dict | None = None
+) -> dict[str, Any]:
+    """Flat metrics of one job: settings, sizes, timings, solver diagnostics and quality."""
     scales = run.target.scales or [1.0] * scene.n_characters
     out: dict[str, Any] = {
         "sequence": run.sequence.name,
@@ -96,6 +106,11 @@ def job_metrics(run: RunConfig, scene: Scene, result: RetargetResult) -> dict[st
     }
     out.update({k: v for k, v in result.stats.items() if not isinstance(v, list | tuple)})
     out["joints_per_character"] = scene.n_joints / scene.n_characters
+    if quality:
+        out.update(quality)
+        out["t_metrics_fraction"] = quality["t_metrics"] / (
+            result.stats["t_pre"] + result.stats["t_retarget"] + quality["t_metrics"]
+        )
     return out
 
 
@@ -164,7 +179,7 @@ def run_to_dir(run: RunConfig, out_dir: str | os.PathLike) -> dict[str, Any]:
     """Load, retarget and write one job into ``out_dir``; returns its metrics."""
     out = Path(out_dir)
     scene = load_scene(run.sequence, run.skeleton, run.data_dir)
-    result, _ = solve(run, scene)
-    metrics = job_metrics(run, scene, result)
+    result, lengths = solve(run, scene)
+    metrics = job_metrics(run, scene, result, quality_metrics(run, scene, result, lengths))
     write_outputs(out, scene, result, metrics)
     return metrics

@@ -16,7 +16,7 @@ OFFSETS = np.array(
 )
 CLASSES = {
     "Hips": "stiff",
-    "Spine": "stiff",
+    "Spine": "normal",
     "Head": "normal",
     "Hand": "normal",
     "Knee": "loose",

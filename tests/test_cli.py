@@ -8,7 +8,25 @@ import sys
 import numpy as np
 import pytest
 
-REQUIRED = {
+QUALITY = {
+    "bone_err_mean",
+    "interaction_err_mean",
+    "interaction_err_max",
+    "contact_kept",
+    "pose_dev_stiff_deg",
+    "pose_dev_normal_deg",
+    "pose_dev_loose_deg",
+    "spine_bend_deg",
+    "spine_squash",
+    "laplacian_energy",
+    "accel_ratio",
+    "jerk_ratio",
+    "floor_penetration_max",
+    "foot_skate",
+    "penetration_max",
+    "penetration_frames",
+}
+REQUIRED = QUALITY | {
     "n_frames",
     "n_joints",
     "mean_connections",

@@ -90,3 +90,29 @@ def test_unit_scale_relative_acceleration_returns_source(conf_dir, data_dir, hig
 def test_ci_has_the_data():
     if os.environ.get("CI"):
         assert os.environ.get("MCMR_DATA_DIR"), "CI must set MCMR_DATA_DIR"
+
+
+@pytest.fixture(scope="module")
+def giant_quality(conf_dir, data_dir, high_five, giant_results):
+    from mcmr.pipeline import quality_metrics
+
+    out = {}
+    for name, (result, lengths) in giant_results.items():
+        run = _run_config(conf_dir, data_dir, f"method={name}", "target.scales=[2.0,1.0]")
+        out[name] = quality_metrics(run, high_five, result, lengths)
+    return out
+
+
+def test_metrics_tell_interaction_apart(giant_quality):
+    db, sc = giant_quality["db_ws"], giant_quality["scmr"]
+    assert db["interaction_err_mean"] < 0.5 * sc["interaction_err_mean"]
+    assert db["contact_kept"] > sc["contact_kept"]
+    assert sc["contact_kept"] < 0.5 and db["contact_kept"] >= 0.5
+
+
+def test_metrics_see_the_paper_posture_claims(giant_quality):
+    # Paper, Fig. 4: SRP-WOS bends and squashes the giant's spine, DB-WS keeps it straight.
+    assert giant_quality["srp_wos"]["spine_bend_deg"] > 2 * giant_quality["db_ws"]["spine_bend_deg"]
+    assert giant_quality["srp_wos"]["spine_squash_c0"] < giant_quality["db_ws"]["spine_squash_c0"]
+    # SCMR keeps every bone direction: no posture change at all.
+    assert giant_quality["scmr"]["pose_dev_stiff_deg"] == pytest.approx(0.0, abs=1e-6)

@@ -33,3 +33,28 @@ stiffness:
   RightHand: normal
 # End effectors (used by the contact metrics).
 end_effectors: [LeftHand, RightHand, LeftToeBase, RightToeBase, Head_End]
+# Spine chain for the posture metrics, root first.
+spine: [Hips, Spine, Spine1, Neck1, Head]
+# Joints checked for foot skating.
+feet: [LeftToeBase, RightToeBase]
+# Capsule class of every bone (named by its child joint), for inter-character penetration.
+bone_class:
+  LeftUpLeg: pelvis
+  RightUpLeg: pelvis
+  LeftLeg: thigh
+  RightLeg: thigh
+  LeftFoot: shin
+  RightFoot: shin
+  LeftToeBase: foot
+  RightToeBase: foot
+  Spine: torso
+  Spine1: torso
+  Neck1: neck
+  Head: neck
+  Head_End: head
+  LeftArm: shoulder
+  RightArm: shoulder
+  LeftForeArm: upper_arm
+  RightForeArm: upper_arm
+  LeftHand: forearm
+  RightHand: forearm
