@@ -4,7 +4,7 @@ defaults:
   - skeleton: cmu_mb
   - mesh: default
   - stiffness: paper
-  - solver: reference
+  - solver: banded
   - method: db_ws
   - metrics: default
   - _self_

@@ -90,31 +90,70 @@ def joint_selector(joints: np.ndarray, n: int, m: int) -> sp.csr_matrix:
     )
 
 
+@dataclass
+class BoneLinearisation:
+    """Bone-length constraints linearised at x (n, m, 3): u_b . (x'_a - x'_b) = l_b per frame.
+
+    Attributes:
+        u: (n, B, 3) unit bone directions at the linearisation point.
+        bones: (B, 2) stacked (child, parent) pairs.
+        lengths: (B,) target lengths (metres).
+        n_joints: m.
+    """
+
+    u: np.ndarray
+    bones: np.ndarray
+    lengths: np.ndarray
+    n_joints: int
+
+    @property
+    def h(self) -> np.ndarray:
+        """(n B,) right-hand side, rows frame-major then bone."""
+        return np.tile(self.lengths, self.u.shape[0])
+
+    @property
+    def H(self) -> sp.csr_matrix:
+        """(n B, 3mn) sparse Jacobian, rows frame-major then bone."""
+        n, B, _ = self.u.shape
+        m, bones = self.n_joints, self.bones
+        row = np.repeat(np.arange(n * B), 3)
+        f = np.repeat(np.arange(n), B * 3)
+        a = np.tile(np.arange(3), n * B)
+        ca = flat_index(f, np.tile(np.repeat(bones[:, 0], 3), n), a, m)
+        cb = flat_index(f, np.tile(np.repeat(bones[:, 1], 3), n), a, m)
+        uv = self.u.ravel()
+        return sp.csr_matrix(
+            (np.concatenate([uv, -uv]), (np.concatenate([row, row]), np.concatenate([ca, cb]))),
+            shape=(n * B, 3 * m * n),
+        )
+
+    def frame_blocks(self) -> np.ndarray:
+        """(n, B, 3m) dense per-frame Jacobian blocks (columns joint-major, then axis)."""
+        n, B, _ = self.u.shape
+        out = np.zeros((n, B, 3 * self.n_joints))
+        r = np.arange(B)
+        for a in range(3):
+            out[:, r, 3 * self.bones[:, 0] + a] = self.u[:, :, a]
+            out[:, r, 3 * self.bones[:, 1] + a] = -self.u[:, :, a]
+        return out
+
+
+def linearise_bones(x: np.ndarray, bones: np.ndarray, lengths: np.ndarray) -> BoneLinearisation:
+    """Linearise the bone-length constraints at positions ``x`` (n, m, 3)."""
+    d = x[:, bones[:, 0]] - x[:, bones[:, 1]]
+    u = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    return BoneLinearisation(u, bones, np.asarray(lengths, dtype=np.float64), x.shape[1])
+
+
 def bone_constraints(
     x: np.ndarray, bones: np.ndarray, lengths: np.ndarray
 ) -> tuple[sp.csr_matrix, np.ndarray]:
-    """Bone-length constraints linearised at ``x`` (n, m, 3).
+    """Bone-length constraints linearised at ``x`` (n, m, 3) as (H (n B, 3mn), h (n B,)).
 
     For bone (a, b) with unit direction u = (x_a - x_b)/|x_a - x_b|: u . (x'_a - x'_b) = l.
-
-    Returns:
-        H (n B, 3mn) and h (n B,), rows frame-major then bone.
     """
-    n, m, _ = x.shape
-    B = len(bones)
-    d = x[:, bones[:, 0]] - x[:, bones[:, 1]]
-    u = d / np.linalg.norm(d, axis=-1, keepdims=True)
-    row = np.repeat(np.arange(n * B), 3)
-    f = np.repeat(np.arange(n), B * 3)
-    a = np.tile(np.arange(3), n * B)
-    ca = flat_index(f, np.tile(np.repeat(bones[:, 0], 3), n), a, m)
-    cb = flat_index(f, np.tile(np.repeat(bones[:, 1], 3), n), a, m)
-    uv = u.ravel()
-    H = sp.csr_matrix(
-        (np.concatenate([uv, -uv]), (np.concatenate([row, row]), np.concatenate([ca, cb]))),
-        shape=(n * B, 3 * m * n),
-    )
-    return H, np.tile(lengths, n)
+    lin = linearise_bones(x, bones, lengths)
+    return lin.H, lin.h
 
 
 def relative_bone_error(x: np.ndarray, bones: np.ndarray, lengths: np.ndarray) -> np.ndarray:

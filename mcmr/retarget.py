@@ -22,9 +22,9 @@ from mcmr.conventions import FLOOR_HEIGHT
 from mcmr.energy import (
     QuadraticTerm,
     assemble,
-    bone_constraints,
     joint_selector,
     laplacian_operator,
+    linearise_bones,
     relative_bone_error,
     second_difference_operator,
 )
@@ -47,7 +47,7 @@ class SolverConfig:
     """Solver settings (values come from ``conf/solver/*.yaml``).
 
     Attributes:
-        kind: linear solver ('reference', ...).
+        kind: linear solver: 'banded' (default, exact, linear in frames) or 'reference' (full KKT).
         morph_steps: k, equal steps from source to target bone lengths.
         w_acc: acceleration weight (paper: 0.2), on per-frame differences in metres by default.
         acceleration: 'absolute' (penalise output acceleration) or 'relative' (penalise deviation
@@ -62,7 +62,7 @@ class SolverConfig:
         iters_per_step: linearisations at each intermediate step.
     """
 
-    kind: str = "reference"
+    kind: str = "banded"
     morph_steps: int = 10
     w_acc: float = 0.2
     acceleration: str = "absolute"
@@ -207,8 +207,8 @@ def retarget(
     P = joint_selector(scene.roots, n, m)
     pin = QuadraticTerm("pin", P, np.full(P.shape[0], cfg.pin_weight), P @ v)
     Q, _ = assemble([lap, acc, pin])
-    lin = make_solver(cfg.kind)
-    lin.prepare(Q)
+    linear_solver = make_solver(cfg.kind)
+    linear_solver.prepare(Q, n, m)
     c_fixed = acc.rhs()
 
     final_scale = height_scales(scene, lengths)
@@ -227,8 +227,7 @@ def retarget(
         last = s == cfg.morph_steps
         budget = cfg.max_iter if last else cfg.iters_per_step
         for _ in range(budget):
-            H, h = bone_constraints(x, scene.bones, l_s)
-            xf, _ = lin.solve(c, H, h)
+            xf, _ = linear_solver.solve(c, linearise_bones(x, scene.bones, l_s))
             x = xf.reshape(n, m, 3)
             iters += 1
             err = float(relative_bone_error(x, scene.bones, l_s).max())
@@ -245,7 +244,7 @@ def retarget(
     stats = _base_stats(scene, t_pre, t_ret, iters, err, ok)
     stats.update(
         mean_connections=meshes.mean_connections,
-        solver=lin.name,
+        solver=linear_solver.name,
         morph_steps=cfg.morph_steps,
         step_bone_err=step_errors,
     )

@@ -83,6 +83,7 @@ def test_relative_acceleration_override(data_dir, tmp_path):
     r = mcmr(
         "run",
         "method=srp_wos",
+        "solver=reference",
         "solver.acceleration=relative",
         "sequence.stop=40",
         f"hydra.run.dir={out}",
@@ -91,7 +92,8 @@ def test_relative_acceleration_override(data_dir, tmp_path):
     assert r.returncode == 0, r.stderr
     z = np.load(out / "retargeted.npz")
     assert np.abs(z["positions"] - z["source"]).max() <= 1e-6
-    assert json.loads((out / "metrics.json").read_text())["acceleration"] == "relative"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["acceleration"] == "relative" and metrics["solver"] == "reference"
 
 
 @pytest.mark.parametrize(

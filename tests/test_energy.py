@@ -10,6 +10,7 @@ from mcmr.energy import (
     bone_constraints,
     joint_selector,
     laplacian_operator,
+    linearise_bones,
     second_difference_operator,
 )
 from mcmr.mesh import build_meshes
@@ -134,10 +135,11 @@ def test_solution_satisfies_kkt_and_linearised_constraints(tiny):
             QuadraticTerm("pin", P, np.full(P.shape[0], 0.01), P @ v),
         ]
     )
-    H, h = bone_constraints(scene.positions, scene.bones, 1.5 * scene.source_lengths)
+    lin = linearise_bones(scene.positions, scene.bones, 1.5 * scene.source_lengths)
+    H, h = lin.H, lin.h
     solver = ReferenceSolver()
     solver.prepare(Q)
-    x, lam = solver.solve(c, H, h)
+    x, lam = solver.solve(c, lin)
     np.testing.assert_allclose(H @ x, h, atol=1e-10)
     np.testing.assert_allclose(Q @ x + H.T @ lam, c, atol=1e-9)
     assert not np.allclose(x, v)  # the constraints moved it

@@ -3,7 +3,7 @@ import pytest
 import scipy.sparse as sp
 from helpers import CLASSES, two_sticks
 
-from mcmr.energy import relative_bone_error
+from mcmr.energy import linearise_bones, relative_bone_error
 from mcmr.errors import ConfigError, ConvergenceError, SolverError
 from mcmr.methods import MESH_METHODS, get_method
 from mcmr.retarget import SolverConfig, retarget, scmr_retarget
@@ -91,9 +91,9 @@ def test_non_convergence_is_reported(scene):
 def test_singular_system_is_an_error():
     s = ReferenceSolver()
     s.prepare(sp.csc_matrix((6, 6)))  # no energy at all: nothing pins x
-    H = sp.csr_matrix(np.array([[1.0, 0, 0, -1, 0, 0]]))
+    lin = linearise_bones(np.array([[[0.0, 0, 0], [1, 0, 0]]]), np.array([[1, 0]]), np.ones(1))
     with pytest.raises(SolverError, match="singular"):
-        s.solve(np.zeros(6), H, np.ones(1))
+        s.solve(np.zeros(6), lin)
 
 
 @pytest.mark.parametrize(

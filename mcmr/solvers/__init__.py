@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from mcmr.errors import ConfigError
+from mcmr.solvers.banded import BandedSolver
 from mcmr.solvers.base import KKTSolver
 from mcmr.solvers.reference import ReferenceSolver
 
-SOLVERS: dict[str, type[KKTSolver]] = {"reference": ReferenceSolver}
+SOLVERS: dict[str, type[KKTSolver]] = {"reference": ReferenceSolver, "banded": BandedSolver}
 
 
 def make_solver(kind: str) -> KKTSolver:

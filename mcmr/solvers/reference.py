@@ -11,6 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from mcmr.energy import BoneLinearisation
 from mcmr.errors import SolverError
 from mcmr.solvers.base import RESIDUAL_TOL
 
@@ -21,14 +22,13 @@ class ReferenceSolver:
     def __init__(self) -> None:
         self.Q: sp.csc_matrix | None = None
 
-    def prepare(self, Q: sp.csc_matrix) -> None:
+    def prepare(self, Q: sp.csc_matrix, n_frames: int = 0, n_joints: int = 0) -> None:
         self.Q = Q.tocsc()
 
-    def solve(
-        self, c: np.ndarray, H: sp.csr_matrix, h: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def solve(self, c: np.ndarray, lin: BoneLinearisation) -> tuple[np.ndarray, np.ndarray]:
         if self.Q is None:
             raise SolverError("solver used before prepare()")
+        H, h = lin.H, lin.h
         N = self.Q.shape[0]
         K = sp.bmat([[self.Q, H.T], [H, None]], format="csc")
         rhs = np.concatenate([c, h])

@@ -1,0 +1,11 @@
+# Exact banded null-space solver (linear in frames); same settings as the reference.
+kind: banded
+morph_steps: 10          # k
+w_acc: 0.2               # acceleration weight (paper 0.2), on per-frame differences in metres
+acceleration: absolute   # absolute | relative (deviation from the source's acceleration)
+acceleration_units: per_frame  # per_frame | per_second2
+laplacian_target: previous_step  # previous_step | source  (see docs/method.md: deviation)
+pin_weight: 0.01         # soft pull of every root to its height-scaled source trajectory
+tol: 1.0e-6              # relative bone-length tolerance at the final step
+max_iter: 100            # linearisations allowed at the final step
+iters_per_step: 1        # linearisations at each intermediate morph step

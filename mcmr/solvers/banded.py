@@ -1,0 +1,113 @@
+"""Banded null-space solver: exact, linear in frames in time and memory.
+
+Structure used (all checked in :meth:`BandedSolver.prepare`):
+- Q couples a frame only to itself (dense 3m x 3m block: Laplacian, pin) and to the frames
+  within two (acceleration), through *diagonal* blocks;
+- the bone constraints of frame i involve only frame i's unknowns (H_i, B x 3m).
+
+Per linearisation, each frame's constraints are eliminated with a QR of H_i^T: x_i = x_i^p +
+N_i y_i with H_i N_i = 0, N_i orthonormal (3m x k, k = 3m - B). The reduced Hessian Z^T Q Z is
+SPD and block-pentadiagonal in frames, so it is factorised by LAPACK's banded Cholesky (pbtrf,
+bandwidth 3k - 1). Cost per solve O(n k^3), memory O(n k^2); no fill beyond the band.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from mcmr.energy import BoneLinearisation
+from mcmr.errors import SolverError
+from mcmr.solvers.base import RESIDUAL_TOL
+
+MAX_FRAME_OFFSET = 2
+
+
+class BandedSolver:
+    name = "banded"
+
+    def __init__(self) -> None:
+        self.Q: sp.csr_matrix | None = None
+
+    def prepare(self, Q: sp.csc_matrix, n_frames: int, n_joints: int) -> None:
+        n, s = n_frames, 3 * n_joints
+        Q = Q.tocsr()
+        coo = Q.tocoo()
+        fr, fc = coo.row // s, coo.col // s
+        d = np.abs(fr - fc)
+        off = d > 0
+        if (d > MAX_FRAME_OFFSET).any() or (coo.row[off] % s != coo.col[off] % s).any():
+            raise SolverError(
+                "the banded solver needs frame couplings of at most two frames through diagonal "
+                "blocks (acceleration); this energy has others: use solver.kind=reference"
+            )
+        diag = np.zeros((n, s, s))
+        on = ~off
+        diag[fr[on], coo.row[on] % s, coo.col[on] % s] = coo.data[on]
+        offd = np.zeros((MAX_FRAME_OFFSET, n, s))
+        for k in range(1, MAX_FRAME_OFFSET + 1):
+            offd[k - 1, : n - k] = Q.diagonal(k * s).reshape(n - k, s) if n > k else 0.0
+        self.Q, self.n, self.s, self.diag, self.offd = Q, n, s, diag, offd
+        self._pattern: tuple | None = None
+
+    def _band_pattern(self, k: int):
+        """Index arrays mapping the blocks' upper entries into LAPACK upper band storage."""
+        if self._pattern is not None and self._pattern[0] == k:
+            return self._pattern[1:]
+        n, u = self.n, 3 * k - 1
+        p, q = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+        where = []
+        for off in range(MAX_FRAME_OFFSET + 1):
+            nb = n - off
+            if nb <= 0:
+                where.append((None, None, None))
+                continue
+            i = np.arange(nb)[:, None, None]
+            rows, cols = i * k + p, (i + off) * k + q
+            keep = np.broadcast_to(rows <= cols, (nb, k, k))
+            where.append((keep, (u + rows - cols)[keep], np.broadcast_to(cols, keep.shape)[keep]))
+        self._pattern = (k, u, where)
+        return u, where
+
+    def solve(self, c: np.ndarray, lin: BoneLinearisation) -> tuple[np.ndarray, np.ndarray]:
+        if self.Q is None:
+            raise SolverError("solver used before prepare()")
+        n, s = self.n, self.s
+        Hb = lin.frame_blocks()  # (n, B, s)
+        B = Hb.shape[1]
+        k = s - B
+        Qf, Rf = np.linalg.qr(np.swapaxes(Hb, 1, 2), mode="complete")
+        Y, N, R = Qf[:, :, :B], Qf[:, :, B:], Rf[:, :B, :]
+        if (np.abs(np.diagonal(R, axis1=1, axis2=2)) < 1e-12).any():
+            raise SolverError("the bone constraints of a frame are linearly dependent")
+        h = np.broadcast_to(lin.lengths, (n, B))[..., None]
+        xp = np.einsum("nij,nj->ni", Y, np.linalg.solve(np.swapaxes(R, 1, 2), h)[..., 0])
+        Nt = np.swapaxes(N, 1, 2)
+        blocks = [Nt @ (self.diag @ N)]
+        for off in range(1, MAX_FRAME_OFFSET + 1):
+            blocks.append((Nt[: n - off] * self.offd[off - 1, : n - off, None, :]) @ N[off:])
+        u, where = self._band_pattern(k)
+        ab = np.zeros((u + 1, n * k))
+        for blk, (keep, r_idx, c_idx) in zip(blocks, where, strict=True):
+            if keep is not None:
+                ab[r_idx, c_idx] = blk[keep]
+        try:
+            cf = sla.cholesky_banded(ab, lower=False, check_finite=False)
+        except np.linalg.LinAlgError:
+            raise SolverError(
+                "the reduced Hessian is not positive definite: the energy does not pin every "
+                "motion the bone constraints allow (singular KKT system)"
+            ) from None
+        xp = xp.ravel()
+        g = np.einsum("nik,ni->nk", N, (c - self.Q @ xp).reshape(n, s)).ravel()
+        y = sla.cho_solve_banded((cf, False), g, check_finite=False)
+        x = xp + np.einsum("nik,nk->ni", N, y.reshape(n, k)).ravel()
+        # Multipliers from the frame-wise stationarity: H_i^T lam_i = (c - Q x)_i.
+        r = (c - self.Q @ x).reshape(n, s)
+        lam = np.linalg.solve(R, np.einsum("nij,ni->nj", Y, r)[..., None])[..., 0]
+        resid = r - np.einsum("nij,nj->ni", Y, np.einsum("nij,nj->ni", R, lam))
+        rel = np.linalg.norm(resid) / max(np.linalg.norm(c), 1e-300)
+        if not np.isfinite(rel) or rel > RESIDUAL_TOL:
+            raise SolverError(f"the banded solve has relative residual {rel:.2e}")
+        return x, lam.ravel()

@@ -1,0 +1,97 @@
+"""The banded null-space solver reaches the reference solver's solution."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from helpers import CLASSES, two_sticks
+from hydra import compose, initialize_config_dir
+
+from mcmr.config import parse_run_config
+from mcmr.energy import linearise_bones
+from mcmr.errors import SolverError
+from mcmr.methods import MESH_METHODS, get_method
+from mcmr.pipeline import load_scene, solve
+from mcmr.retarget import SolverConfig, retarget
+from mcmr.solvers.banded import BandedSolver
+from mcmr.stiffness import stiffness_weights
+from mcmr.targets import target_lengths
+
+W = {"stiff": 10.0, "normal": 1.0, "loose": [0.1, 0.15, 0.1]}  # anisotropic on purpose
+
+
+@pytest.mark.parametrize("name", MESH_METHODS)
+@pytest.mark.parametrize("accel", ["absolute", "relative"])
+def test_banded_equals_reference_synthetic(name, accel):
+    scene = two_sticks(9)
+    S = stiffness_weights(scene.joint_names, CLASSES, W)
+    lengths = target_lengths(scene, [1.5, 0.8])
+    out = {}
+    for kind in ("reference", "banded"):
+        cfg = SolverConfig(kind=kind, acceleration=accel)
+        out[kind] = retarget(scene, lengths, get_method(name), S, cfg, n_neighbors=5)
+    assert out["banded"].stats["iterations"] == out["reference"].stats["iterations"]
+    np.testing.assert_allclose(
+        out["banded"].positions, out["reference"].positions, atol=1e-9, rtol=0
+    )
+
+
+@pytest.fixture(scope="module")
+def short_high_five(conf_dir, data_dir):
+    with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
+        base = [f"data_dir={data_dir}", "sequence.stop=60", "target.scales=[2.0,1.0]"]
+        runs = {
+            (m, s): parse_run_config(
+                compose("config", overrides=[*base, f"method={m}", f"solver={s}"])
+            )
+            for m in MESH_METHODS
+            for s in ("reference", "banded")
+        }
+    first = next(iter(runs.values()))
+    return runs, load_scene(first.sequence, first.skeleton, first.data_dir)
+
+
+@pytest.mark.parametrize("name", MESH_METHODS)
+def test_banded_equals_reference_real(short_high_five, name):
+    runs, scene = short_high_five
+    ref, _ = solve(runs[(name, "reference")], scene)
+    fast, _ = solve(runs[(name, "banded")], scene)
+    assert fast.stats["solver"] == "banded" and ref.stats["solver"] == "reference"
+    assert np.abs(fast.positions - ref.positions).max() <= 1e-5
+    assert fast.stats["bone_err_max"] <= 1e-6
+
+
+def test_banded_kkt_residual_and_multipliers():
+    scene = two_sticks(6)
+    n, m = scene.n_frames, scene.n_joints
+    rng = np.random.default_rng(3)
+    A = sp.random(3 * m * n, 3 * m * n, density=0.0, random_state=0)
+    # A frame-block-diagonal SPD Q plus acceleration-like diagonal couplings.
+    blocks = []
+    for _ in range(n):
+        X = rng.normal(size=(3 * m, 3 * m))
+        blocks.append(X @ X.T + np.eye(3 * m))
+    Q = sp.block_diag(blocks) + A
+    for off in (1, 2):
+        d = 0.3 * np.ones(3 * m * (n - off))
+        Q = Q + sp.diags([d, d], [off * 3 * m, -off * 3 * m])
+    Q = Q.tocsc()
+    lin = linearise_bones(scene.positions, scene.bones, 1.3 * scene.source_lengths)
+    c = rng.normal(size=3 * m * n)
+    s = BandedSolver()
+    s.prepare(Q, n, m)
+    x, lam = s.solve(c, lin)
+    np.testing.assert_allclose(lin.H @ x, lin.h, atol=1e-10)
+    np.testing.assert_allclose(Q @ x + lin.H.T @ lam, c, atol=1e-8)
+
+
+def test_banded_rejects_other_structure_and_singular():
+    scene = two_sticks(6)
+    n, m = scene.n_frames, scene.n_joints
+    N = 3 * m * n
+    far = sp.identity(N) + sp.diags([np.ones(N - 9 * m)] * 2, [9 * m, -9 * m])
+    with pytest.raises(SolverError, match="at most two frames"):
+        BandedSolver().prepare(far.tocsc(), n, m)
+    s = BandedSolver()
+    s.prepare(sp.csc_matrix((N, N)), n, m)
+    with pytest.raises(SolverError, match="not positive definite"):
+        s.solve(np.zeros(N), linearise_bones(scene.positions, scene.bones, scene.source_lengths))
