@@ -1,0 +1,112 @@
+"""Solver benchmarks: every method on every sequence, reference vs banded, and scaling in frames
+and characters. Each records its problem size in ``extra_info``; ``peak_mb`` is the peak of
+Python/NumPy allocations (tracemalloc) during one solve.
+
+Default run: each executes once (benchmarking disabled). Large scaling cases are marked slow:
+``pytest benchmarks -m slow --benchmark-enable``.
+"""
+
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from conftest import SEQUENCES, compose_run
+from mcmr.mesh import build_meshes
+from mcmr.methods import MESH_METHODS, METHODS
+from mcmr.pipeline import solve
+from mcmr.scenes import loop_with_reverse, side_by_side
+
+
+def _solve_measured(run, scene):
+    tracemalloc.start()
+    try:
+        result, lengths = solve(run, scene)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    return result, lengths, peak / 2**20
+
+
+def _record(benchmark, scene, result, peak_mb, **kw):
+    benchmark.extra_info.update(
+        n_frames=scene.n_frames,
+        n_joints=scene.n_joints,
+        n_characters=scene.n_characters,
+        iterations=result.stats["iterations"],
+        t_total_per_frame=result.stats["t_total_per_frame"],
+        mean_connections=result.stats["mean_connections"],
+        peak_mb=peak_mb,
+        **kw,
+    )
+    assert result.stats["bone_err_max"] <= 1e-6 and np.isfinite(result.positions).all()
+
+
+@pytest.mark.parametrize("seq", SEQUENCES)
+@pytest.mark.parametrize("kind", ["delaunay", "knn"])
+def test_bench_mesh(benchmark, real_scenes, seq, kind):
+    scene = real_scenes[seq]
+    meshes, _ = benchmark(build_meshes, scene.positions, kind, 12)
+    benchmark.extra_info.update(
+        n_frames=scene.n_frames,
+        n_joints=scene.n_joints,
+        kind=kind,
+        mean_connections=meshes.mean_connections,
+    )
+    assert len(meshes.edges) == scene.n_frames
+
+
+@pytest.mark.parametrize("seq", SEQUENCES)
+@pytest.mark.parametrize("method", list(METHODS))
+def test_bench_method(benchmark, conf_dir, data_dir, real_scenes, seq, method):
+    run = compose_run(conf_dir, data_dir, f"method={method}", "target.scales=[2.0,1.0]")
+    scene = real_scenes[seq]
+    result, _, peak = benchmark.pedantic(_solve_measured, args=(run, scene), rounds=1)
+    _record(benchmark, scene, result, peak, method=method, sequence=seq, solver=run.solver.kind)
+
+
+@pytest.mark.parametrize("solver", ["reference", "banded"])
+def test_bench_db_ws_high_five_solvers(benchmark, conf_dir, data_dir, real_scenes, solver):
+    """The paper's headline case: DB-WS, high-five, 2.0x, k = 10 (paper: 0.41 s/frame)."""
+    run = compose_run(
+        conf_dir, data_dir, "method=db_ws", f"solver={solver}", "target.scales=[2.0,1.0]"
+    )
+    scene = real_scenes["high_five"]
+    result, _, peak = benchmark.pedantic(_solve_measured, args=(run, scene), rounds=1)
+    _record(benchmark, scene, result, peak, solver=solver, paper_s_per_frame=0.41)
+
+
+FRAMES = [
+    250,
+    pytest.param(1000, marks=pytest.mark.slow),
+    pytest.param(4000, marks=pytest.mark.slow),
+]
+CHARS = [2, 4, pytest.param(8, marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("n_frames", FRAMES)
+def test_bench_scaling_frames(benchmark, conf_dir, data_dir, real_scenes, n_frames):
+    run = compose_run(conf_dir, data_dir, "method=db_ws", "target.scales=[2.0,1.0]")
+    scene = loop_with_reverse(real_scenes["high_five"], n_frames)
+    result, _, peak = benchmark.pedantic(_solve_measured, args=(run, scene), rounds=1)
+    _record(benchmark, scene, result, peak, method="db_ws")
+
+
+@pytest.mark.parametrize("n_chars", CHARS)
+def test_bench_scaling_characters(benchmark, conf_dir, data_dir, real_scenes, n_chars):
+    copies = n_chars // 2
+    scales = ",".join(["2.0", "1.0"] * copies)
+    run = compose_run(conf_dir, data_dir, "method=db_ws", f"target.scales=[{scales}]")
+    scene = side_by_side(real_scenes["high_five"], copies, spacing=4.0)
+    result, _, peak = benchmark.pedantic(_solve_measured, args=(run, scene), rounds=1)
+    _record(benchmark, scene, result, peak, method="db_ws")
+
+
+@pytest.mark.parametrize("method", MESH_METHODS)
+def test_bench_scaling_frames_all_methods_small(benchmark, conf_dir, data_dir, real_scenes, method):
+    run = compose_run(conf_dir, data_dir, f"method={method}", "target.scales=[2.0,1.0]")
+    scene = loop_with_reverse(real_scenes["handshake"], 200)
+    result, _, peak = benchmark.pedantic(_solve_measured, args=(run, scene), rounds=1)
+    _record(benchmark, scene, result, peak, method=method)
