@@ -31,7 +31,7 @@ from mcmr.energy import (
 from mcmr.errors import ConfigError, ConvergenceError, SolverError
 from mcmr.mesh import InteractionMeshes, build_meshes
 from mcmr.methods import Method
-from mcmr.scene import Scene
+from mcmr.scene import Scene, make_scene
 from mcmr.solvers import make_solver
 from mcmr.targets import height_scales, root_targets
 
@@ -72,6 +72,7 @@ class SolverConfig:
     tol: float = 1e-6
     max_iter: int = 100
     iters_per_step: int = 1
+    split_groups: bool = True
 
     def __post_init__(self) -> None:
         checks = [
@@ -156,6 +157,103 @@ def _base_stats(scene: Scene, t_pre: float, t_ret: float, iters: int, err: float
     }
 
 
+def character_groups(scene: Scene, meshes: InteractionMeshes) -> list[np.ndarray]:
+    """Characters that no mesh edge of any frame connects, as independent groups.
+
+    Nothing else couples characters (bones, pin and acceleration act within one), so each group
+    is an independent problem with the same solution as the joint one.
+    """
+    C = scene.n_characters
+    parent = list(range(C))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    ch = scene.character
+    pairs = np.unique(
+        np.concatenate([np.stack([ch[e[:, 0]], ch[e[:, 1]]], 1) for e in meshes.edges]), axis=0
+    )
+    for a, b in pairs:
+        ra, rb = find(int(a)), find(int(b))
+        if ra != rb:
+            parent[ra] = rb
+    roots = np.array([find(c) for c in range(C)])
+    return [np.flatnonzero(roots == r) for r in np.unique(roots)]
+
+
+def _subproblem(scene: Scene, meshes: InteractionMeshes, group: np.ndarray):
+    """The scene, joint indices, bone indices and meshes of one group of characters."""
+    if len(group) == scene.n_characters:
+        return scene, np.arange(scene.n_joints), np.arange(len(scene.bones)), meshes
+    joints = np.flatnonzero(np.isin(scene.character, group))
+    bones = np.flatnonzero(np.isin(scene.bone_character, group))
+    remap = -np.ones(scene.n_joints, dtype=np.int64)
+    remap[joints] = np.arange(len(joints))
+    edges = tuple(remap[e[(remap[e[:, 0]] >= 0) & (remap[e[:, 1]] >= 0)]] for e in meshes.edges)
+    sub = make_scene([scene.characters[c] for c in group])
+    return sub, joints, bones, InteractionMeshes(meshes.kind, edges, len(joints))
+
+
+def _space_time(
+    scene: Scene,
+    meshes: InteractionMeshes,
+    lengths: np.ndarray,
+    S: np.ndarray,
+    cfg: SolverConfig,
+    floor_height: float,
+) -> tuple[np.ndarray, int, float, np.ndarray, str]:
+    """The morph-step loop on one (connected) problem; returns x, iterations, error, per-step
+    errors and the linear solver's name."""
+    n, m = scene.n_frames, scene.n_joints
+    V = scene.positions
+    v = V.ravel()
+    L = laplacian_operator(meshes, V)
+    lap = QuadraticTerm("laplacian", L, np.tile(S.ravel(), n), L @ v)
+    dt = 1.0 / scene.fps if cfg.acceleration_units == "per_second2" else None
+    D = second_difference_operator(n, m, dt)
+    acc_target = D @ v if cfg.acceleration == "relative" else np.zeros(D.shape[0])
+    acc = QuadraticTerm("acceleration", D, np.full(D.shape[0], cfg.w_acc), acc_target)
+    P = joint_selector(scene.roots, n, m)
+    pin = QuadraticTerm("pin", P, np.full(P.shape[0], cfg.pin_weight), P @ v)
+    Q, _ = assemble([lap, acc, pin])
+    linear_solver = make_solver(cfg.kind)
+    linear_solver.prepare(Q, n, m)
+    c_fixed = acc.rhs()
+
+    final_scale = height_scales(scene, lengths)
+    src_len = scene.source_lengths
+    x = V.copy()
+    iters = 0
+    err = float("inf")
+    step_errors = np.zeros(cfg.morph_steps)
+    for s in range(1, cfg.morph_steps + 1):
+        frac = s / cfg.morph_steps
+        l_s = src_len + frac * (lengths - src_len)
+        r_s = root_targets(scene, 1.0 + frac * (final_scale - 1.0), floor_height)
+        if cfg.laplacian_target == "previous_step" and s > 1:
+            lap = lap.with_target(L @ x.ravel())
+        c = lap.rhs() + c_fixed + pin.with_target(r_s.ravel()).rhs()
+        last = s == cfg.morph_steps
+        budget = cfg.max_iter if last else cfg.iters_per_step
+        for _ in range(budget):
+            xf, _ = linear_solver.solve(c, linearise_bones(x, scene.bones, l_s))
+            x = xf.reshape(n, m, 3)
+            iters += 1
+            err = float(relative_bone_error(x, scene.bones, l_s).max())
+            if not np.isfinite(err) or err > DIVERGENCE_ERR:
+                raise SolverError(
+                    f"the outer iteration diverged at morph step {s}/{cfg.morph_steps}, "
+                    f"iteration {iters}: relative bone error {err:.3g}"
+                )
+            if last and err < cfg.tol:
+                break
+        step_errors[s - 1] = err
+    return x, iters, err, step_errors, linear_solver.name
+
+
 def retarget(
     scene: Scene,
     lengths: np.ndarray,
@@ -186,7 +284,7 @@ def retarget(
         )
     if method.is_baseline:
         return scmr_retarget(scene, lengths, floor_height)
-    n, m = scene.n_frames, scene.n_joints
+    m = scene.n_joints
     V = scene.positions
 
     t0 = time.perf_counter()
@@ -197,56 +295,28 @@ def retarget(
     S = stiffness if (method.stiffness and stiffness is not None) else np.ones((m, 3))
     if S.shape != (m, 3):
         raise ConfigError(f"stiffness weights must be ({m}, 3), got {S.shape}")
-    v = V.ravel()
-    L = laplacian_operator(meshes, V)
-    lap = QuadraticTerm("laplacian", L, np.tile(S.ravel(), n), L @ v)
-    dt = 1.0 / scene.fps if cfg.acceleration_units == "per_second2" else None
-    D = second_difference_operator(n, m, dt)
-    acc_target = D @ v if cfg.acceleration == "relative" else np.zeros(D.shape[0])
-    acc = QuadraticTerm("acceleration", D, np.full(D.shape[0], cfg.w_acc), acc_target)
-    P = joint_selector(scene.roots, n, m)
-    pin = QuadraticTerm("pin", P, np.full(P.shape[0], cfg.pin_weight), P @ v)
-    Q, _ = assemble([lap, acc, pin])
-    linear_solver = make_solver(cfg.kind)
-    linear_solver.prepare(Q, n, m)
-    c_fixed = acc.rhs()
-
-    final_scale = height_scales(scene, lengths)
-    src_len = scene.source_lengths
-    x = V.copy()
-    iters = 0
-    err = float("inf")
-    step_errors = []
-    for s in range(1, cfg.morph_steps + 1):
-        frac = s / cfg.morph_steps
-        l_s = src_len + frac * (lengths - src_len)
-        r_s = root_targets(scene, 1.0 + frac * (final_scale - 1.0), floor_height)
-        if cfg.laplacian_target == "previous_step" and s > 1:
-            lap = lap.with_target(L @ x.ravel())
-        c = lap.rhs() + c_fixed + pin.with_target(r_s.ravel()).rhs()
-        last = s == cfg.morph_steps
-        budget = cfg.max_iter if last else cfg.iters_per_step
-        for _ in range(budget):
-            xf, _ = linear_solver.solve(c, linearise_bones(x, scene.bones, l_s))
-            x = xf.reshape(n, m, 3)
-            iters += 1
-            err = float(relative_bone_error(x, scene.bones, l_s).max())
-            if not np.isfinite(err) or err > DIVERGENCE_ERR:
-                raise SolverError(
-                    f"the outer iteration diverged at morph step {s}/{cfg.morph_steps}, "
-                    f"iteration {iters}: relative bone error {err:.3g}"
-                )
-            if last and err < cfg.tol:
-                break
-        step_errors.append(err)
+    groups = (
+        character_groups(scene, meshes) if cfg.split_groups else [np.arange(scene.n_characters)]
+    )
+    x = np.empty_like(V)
+    iters, err, step_errors, name = 0, 0.0, np.zeros(cfg.morph_steps), cfg.kind
+    for group in groups:
+        sub, joints, bones, sub_meshes = _subproblem(scene, meshes, group)
+        gx, g_iters, g_err, g_steps, name = _space_time(
+            sub, sub_meshes, lengths[bones], S[joints], cfg, floor_height
+        )
+        x[:, joints] = gx
+        iters, err = max(iters, g_iters), max(err, g_err)
+        step_errors = np.maximum(step_errors, g_steps)
     t_ret = time.perf_counter() - t0
     ok = err < cfg.tol
     stats = _base_stats(scene, t_pre, t_ret, iters, err, ok)
     stats.update(
         mean_connections=meshes.mean_connections,
-        solver=linear_solver.name,
+        solver=name,
         morph_steps=cfg.morph_steps,
-        step_bone_err=step_errors,
+        independent_groups=len(groups),
+        step_bone_err=[float(e) for e in step_errors],
     )
     if not ok and raise_on_failure:
         raise ConvergenceError(

@@ -116,3 +116,30 @@ def test_bad_solver_config(kw, key):
 def test_bad_scales(scene, scales):
     with pytest.raises(ConfigError, match="target.scales"):
         target_lengths(scene, scales)
+
+
+def test_unconnected_characters_split_into_groups_with_the_same_solution():
+    from mcmr.scenes import side_by_side
+
+    base = two_sticks(8)
+    far = side_by_side(base, 2, spacing=50.0)  # copies never share a kNN edge
+    lengths = target_lengths(far, [2.0, 1.0, 2.0, 1.0])
+    S = stiffness_weights(far.joint_names, CLASSES, W)
+    split = retarget(far, lengths, get_method("db_ws"), S, SolverConfig(), n_neighbors=5)
+    joint = retarget(
+        far, lengths, get_method("db_ws"), S, SolverConfig(split_groups=False), n_neighbors=5
+    )
+    assert split.stats["independent_groups"] == 2 and joint.stats["independent_groups"] == 1
+    assert np.abs(split.positions - joint.positions).max() < 1e-6
+    alone = retarget(
+        base,
+        target_lengths(base, [2.0, 1.0]),
+        get_method("db_ws"),
+        S[:12],
+        SolverConfig(),
+        n_neighbors=5,
+    )
+    np.testing.assert_allclose(split.positions[:, 12:] - [50.0, 0, 0], alone.positions, atol=1e-9)
+    # Delaunay connects everything: one group.
+    d = retarget(far, lengths, get_method("srp_ws"), S, SolverConfig())
+    assert d.stats["independent_groups"] == 1

@@ -9,3 +9,4 @@ pin_weight: 0.01         # soft pull of every root to its height-scaled source t
 tol: 1.0e-6              # relative bone-length tolerance at the final step
 max_iter: 100            # linearisations allowed at the final step
 iters_per_step: 1        # linearisations at each intermediate morph step
+split_groups: true      # solve characters no mesh edge connects as separate problems
