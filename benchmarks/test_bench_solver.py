@@ -110,3 +110,58 @@ def test_bench_scaling_frames_all_methods_small(benchmark, conf_dir, data_dir, r
     scene = loop_with_reverse(real_scenes["handshake"], 200)
     result, _, peak = benchmark.pedantic(_solve_measured, args=(run, scene), rounds=1)
     _record(benchmark, scene, result, peak, method=method)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_bench_windowed_4000(benchmark, conf_dir, data_dir, real_scenes, n_jobs):
+    """4000 frames in windows of 250 (overlap 40); n_jobs=1 so tracemalloc sees all memory."""
+    run = compose_run(
+        conf_dir,
+        data_dir,
+        "method=db_ws",
+        "target.scales=[2.0,1.0]",
+        "solver.window=250",
+        "solver.window_overlap=40",
+        f"solver.n_jobs={n_jobs}",
+    )
+    scene = loop_with_reverse(real_scenes["high_five"], 4000)
+    result, _, peak = benchmark.pedantic(_solve_measured, args=(run, scene), rounds=1)
+    _record(
+        benchmark,
+        scene,
+        result,
+        peak,
+        method="db_ws",
+        windows=result.stats["windows"],
+        n_jobs=n_jobs,
+        window_projection_shift_max=result.stats["window_projection_shift_max"],
+    )
+
+
+def test_bench_windowed_quality_250(benchmark, conf_dir, data_dir, real_scenes):
+    """Quality cost of windowing: windowed vs full solve on 250 frames."""
+    scene = loop_with_reverse(real_scenes["high_five"], 250)
+    full, _ = solve(
+        compose_run(conf_dir, data_dir, "method=db_ws", "target.scales=[2.0,1.0]"), scene
+    )
+    run = compose_run(
+        conf_dir,
+        data_dir,
+        "method=db_ws",
+        "target.scales=[2.0,1.0]",
+        "solver.window=100",
+        "solver.window_overlap=30",
+    )
+    result, _, peak = benchmark.pedantic(_solve_measured, args=(run, scene), rounds=1)
+    diff = np.abs(result.positions - full.positions)
+    _record(
+        benchmark,
+        scene,
+        result,
+        peak,
+        windows=result.stats["windows"],
+        max_diff_to_full_m=float(diff.max()),
+        mean_diff_to_full_m=float(diff.mean()),
+    )
+    assert diff.max() < 0.05

@@ -31,7 +31,8 @@ from mcmr.energy import (
 from mcmr.errors import ConfigError, ConvergenceError, SolverError
 from mcmr.mesh import InteractionMeshes, build_meshes
 from mcmr.methods import Method
-from mcmr.scene import Scene, make_scene
+from mcmr.motion import Motion
+from mcmr.scene import Character, Scene, make_scene
 from mcmr.solvers import make_solver
 from mcmr.targets import height_scales, root_targets
 
@@ -73,6 +74,9 @@ class SolverConfig:
     max_iter: int = 100
     iters_per_step: int = 1
     split_groups: bool = True
+    window: int | None = None
+    window_overlap: int = 20
+    n_jobs: int = 1
 
     def __post_init__(self) -> None:
         checks = [
@@ -97,6 +101,9 @@ class SolverConfig:
             ("tol", np.isfinite(self.tol) and self.tol > 0, "a number > 0"),
             ("max_iter", self.max_iter >= 1, "an integer >= 1"),
             ("iters_per_step", self.iters_per_step >= 1, "an integer >= 1"),
+            ("window", self.window is None or self.window >= 3, "null or an integer >= 3"),
+            ("window_overlap", self.window_overlap >= 1, "an integer >= 1"),
+            ("n_jobs", self.n_jobs >= 1 or self.n_jobs == -1, "an integer >= 1 (or -1: all)"),
         ]
         for key, ok, want in checks:
             if not ok:
@@ -254,6 +261,63 @@ def _space_time(
     return x, iters, err, step_errors, linear_solver.name
 
 
+def _solve_scene(scene, meshes, lengths, S, cfg, floor_height):
+    """Solve a scene, group by independent group; returns x, iterations, error, per-step errors,
+    solver name and the number of groups."""
+    all_chars = [np.arange(scene.n_characters)]
+    groups = character_groups(scene, meshes) if cfg.split_groups else all_chars
+    x = np.empty_like(scene.positions)
+    iters, err, step_errors, name = 0, 0.0, np.zeros(cfg.morph_steps), cfg.kind
+    for group in groups:
+        sub, joints, bones, sub_meshes = _subproblem(scene, meshes, group)
+        gx, g_iters, g_err, g_steps, name = _space_time(
+            sub, sub_meshes, lengths[bones], S[joints], cfg, floor_height
+        )
+        x[:, joints] = gx
+        iters, err = max(iters, g_iters), max(err, g_err)
+        step_errors = np.maximum(step_errors, g_steps)
+    return x, iters, err, step_errors, name, len(groups)
+
+
+def _frames(scene: Scene, start: int, stop: int) -> Scene:
+    chars = [
+        Character(c.name, Motion(c.motion.skeleton, c.motion.positions[start:stop], c.motion.fps))
+        for c in scene.characters
+    ]
+    return make_scene(chars)
+
+
+def _solve_window(scene, meshes, lengths, S, cfg, floor_height, start, stop):
+    sub = _frames(scene, start, stop)
+    sub_meshes = InteractionMeshes(meshes.kind, meshes.edges[start:stop], meshes.n_joints)
+    return _solve_scene(sub, sub_meshes, lengths, S, cfg, floor_height)
+
+
+def _solve_windowed(scene, meshes, lengths, S, cfg, floor_height):
+    """Overlapping windows solved independently (joblib), cross-faded, bones re-projected."""
+    from mcmr.windowed import blend_windows, project_bones, window_ranges
+
+    ranges = window_ranges(scene.n_frames, cfg.window, cfg.window_overlap)
+    args = [(scene, meshes, lengths, S, cfg, floor_height, s, e) for s, e in ranges]
+    if cfg.n_jobs == 1 or len(ranges) == 1:
+        parts = [_solve_window(*a) for a in args]
+    else:
+        from joblib import Parallel, delayed
+
+        parts = Parallel(n_jobs=cfg.n_jobs)(delayed(_solve_window)(*a) for a in args)
+    blended, mask = blend_windows(scene.n_frames, ranges, [p[0] for p in parts])
+    x = project_bones(blended, scene.bones, lengths)
+    extra = {
+        "windows": len(ranges),
+        "window_projection_shift_max": float(np.abs(x - blended).max()),
+        "window_blended_frames": int(mask.sum()),
+    }
+    err = float(relative_bone_error(x, scene.bones, lengths).max())
+    steps = np.max([p[3] for p in parts], axis=0)
+    iters = max(p[1] for p in parts)
+    return x, iters, err, steps, parts[0][4], max(p[5] for p in parts), extra
+
+
 def retarget(
     scene: Scene,
     lengths: np.ndarray,
@@ -284,7 +348,7 @@ def retarget(
         )
     if method.is_baseline:
         return scmr_retarget(scene, lengths, floor_height)
-    m = scene.n_joints
+    n, m = scene.n_frames, scene.n_joints
     V = scene.positions
 
     t0 = time.perf_counter()
@@ -295,19 +359,15 @@ def retarget(
     S = stiffness if (method.stiffness and stiffness is not None) else np.ones((m, 3))
     if S.shape != (m, 3):
         raise ConfigError(f"stiffness weights must be ({m}, 3), got {S.shape}")
-    groups = (
-        character_groups(scene, meshes) if cfg.split_groups else [np.arange(scene.n_characters)]
-    )
-    x = np.empty_like(V)
-    iters, err, step_errors, name = 0, 0.0, np.zeros(cfg.morph_steps), cfg.kind
-    for group in groups:
-        sub, joints, bones, sub_meshes = _subproblem(scene, meshes, group)
-        gx, g_iters, g_err, g_steps, name = _space_time(
-            sub, sub_meshes, lengths[bones], S[joints], cfg, floor_height
+    if cfg.window and n > cfg.window:
+        x, iters, err, step_errors, name, n_groups, extra = _solve_windowed(
+            scene, meshes, lengths, S, cfg, floor_height
         )
-        x[:, joints] = gx
-        iters, err = max(iters, g_iters), max(err, g_err)
-        step_errors = np.maximum(step_errors, g_steps)
+    else:
+        x, iters, err, step_errors, name, n_groups = _solve_scene(
+            scene, meshes, lengths, S, cfg, floor_height
+        )
+        extra = {}
     t_ret = time.perf_counter() - t0
     ok = err < cfg.tol
     stats = _base_stats(scene, t_pre, t_ret, iters, err, ok)
@@ -315,7 +375,8 @@ def retarget(
         mean_connections=meshes.mean_connections,
         solver=name,
         morph_steps=cfg.morph_steps,
-        independent_groups=len(groups),
+        independent_groups=n_groups,
+        **extra,
         step_bone_err=[float(e) for e in step_errors],
     )
     if not ok and raise_on_failure:

@@ -10,3 +10,6 @@ tol: 1.0e-6              # relative bone-length tolerance at the final step
 max_iter: 100            # linearisations allowed at the final step
 iters_per_step: 1        # linearisations at each intermediate morph step
 split_groups: true      # solve characters no mesh edge connects as separate problems
+window: null            # frames per temporal window for long sequences (null: full solve)
+window_overlap: 20      # frames shared by consecutive windows (cross-faded)
+n_jobs: 1               # parallel window solves (joblib); 1 = sequential
