@@ -3,18 +3,16 @@
 from __future__ import annotations
 
 import pytest
-from hydra import compose, initialize_config_dir
 
-from mcmr.config import parse_run_config
+from mcmr.cli import compose_run_config
 from mcmr.pipeline import load_scene
 
 SEQUENCES = ("high_five", "handshake")
 
 
 def compose_run(conf_dir, data_dir, *overrides):
-    with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-        cfg = compose("config", overrides=[f"data_dir={data_dir}", *overrides])
-    return parse_run_config(cfg)
+    """The run config for the real data (``conf_dir`` is the repository's, as the CLI finds)."""
+    return compose_run_config(f"data_dir={data_dir}", *overrides)
 
 
 @pytest.fixture(scope="session")

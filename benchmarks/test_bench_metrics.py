@@ -3,17 +3,14 @@
 import time
 
 import pytest
-from hydra import compose, initialize_config_dir
 
-from mcmr.config import parse_run_config
+from mcmr.cli import compose_run_config
 from mcmr.pipeline import load_scene, quality_metrics, solve
 
 
 @pytest.fixture(scope="module")
 def solved(conf_dir, data_dir):
-    with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-        cfg = compose("config", overrides=[f"data_dir={data_dir}", "target.scales=[2.0,1.0]"])
-    run = parse_run_config(cfg)
+    run = compose_run_config(f"data_dir={data_dir}", "target.scales=[2.0,1.0]")
     scene = load_scene(run.sequence, run.skeleton, run.data_dir)
     t0 = time.perf_counter()
     result, lengths = solve(run, scene)

@@ -30,6 +30,19 @@ def conf_dir() -> Path:
     return p
 
 
+def compose_run_config(*overrides: str):
+    """Compose ``conf/config.yaml`` with Hydra overrides and validate it (no Hydra run needed).
+
+    Example: ``compose_run_config("method=db_ws", "target.scales=[2.0,1.0]")``.
+    """
+    from hydra import compose, initialize_config_dir
+
+    from mcmr.config import parse_run_config
+
+    with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
+        return parse_run_config(compose("config", overrides=list(overrides)))
+
+
 def _run_hydra(args: list[str]) -> int:
     import hydra
     from hydra.core.hydra_config import HydraConfig

@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from helpers import CLASSES, two_sticks
-from hydra import compose, initialize_config_dir
 
-from mcmr.config import parse_run_config
+from mcmr.cli import compose_run_config
 from mcmr.energy import linearise_bones
 from mcmr.errors import SolverError
 from mcmr.methods import MESH_METHODS, get_method
@@ -37,15 +36,12 @@ def test_banded_equals_reference_synthetic(name, accel):
 
 @pytest.fixture(scope="module")
 def short_high_five(conf_dir, data_dir):
-    with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-        base = [f"data_dir={data_dir}", "sequence.stop=60", "target.scales=[2.0,1.0]"]
-        runs = {
-            (m, s): parse_run_config(
-                compose("config", overrides=[*base, f"method={m}", f"solver={s}"])
-            )
-            for m in MESH_METHODS
-            for s in ("reference", "banded")
-        }
+    base = [f"data_dir={data_dir}", "sequence.stop=60", "target.scales=[2.0,1.0]"]
+    runs = {
+        (m, s): compose_run_config(*base, f"method={m}", f"solver={s}")
+        for m in MESH_METHODS
+        for s in ("reference", "banded")
+    }
     first = next(iter(runs.values()))
     return runs, load_scene(first.sequence, first.skeleton, first.data_dir)
 

@@ -4,18 +4,15 @@ import os
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
 
-from mcmr.config import parse_run_config
+from mcmr.cli import compose_run_config
 from mcmr.energy import relative_bone_error
 from mcmr.methods import MESH_METHODS, METHODS
 from mcmr.pipeline import load_scene, solve
 
 
 def _run_config(conf_dir, data_dir, *overrides):
-    with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-        cfg = compose("config", overrides=[f"data_dir={data_dir}", *overrides])
-    return parse_run_config(cfg)
+    return compose_run_config(f"data_dir={data_dir}", *overrides)
 
 
 @pytest.fixture(scope="module")
