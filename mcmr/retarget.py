@@ -34,7 +34,7 @@ from mcmr.methods import Method
 from mcmr.motion import Motion
 from mcmr.scene import Character, Scene, make_scene
 from mcmr.solvers import make_solver
-from mcmr.targets import height_scales, root_targets
+from mcmr.targets import height_scales, root_targets, set_bone_lengths
 
 ACCELERATION_MODES = ("absolute", "relative")
 ACCELERATION_UNITS = ("per_frame", "per_second2")
@@ -134,12 +134,8 @@ def scmr_retarget(
     """
     t0 = time.perf_counter()
     scale = height_scales(scene, lengths)
-    out = np.empty_like(scene.positions)
-    out[:, scene.roots] = root_targets(scene, scale, floor_height)
-    src = scene.positions
-    for b, (j, p) in enumerate(scene.bones):  # parents precede children
-        d = src[:, j] - src[:, p]
-        out[:, j] = out[:, p] + lengths[b] * d / np.linalg.norm(d, axis=-1, keepdims=True)
+    roots = root_targets(scene, scale, floor_height)
+    out = set_bone_lengths(scene.positions, scene.bones, lengths, scene.roots, roots)
     t = time.perf_counter() - t0
     err = relative_bone_error(out, scene.bones, lengths)
     stats = _base_stats(scene, 0.0, t, 0, float(err.max()), True)
@@ -295,7 +291,7 @@ def _solve_window(scene, meshes, lengths, S, cfg, floor_height, start, stop):
 
 def _solve_windowed(scene, meshes, lengths, S, cfg, floor_height):
     """Overlapping windows solved independently (joblib), cross-faded, bones re-projected."""
-    from mcmr.windowed import blend_windows, project_bones, window_ranges
+    from mcmr.windowed import blend_windows, window_ranges
 
     ranges = window_ranges(scene.n_frames, cfg.window, cfg.window_overlap)
     args = [(scene, meshes, lengths, S, cfg, floor_height, s, e) for s, e in ranges]
@@ -306,7 +302,7 @@ def _solve_windowed(scene, meshes, lengths, S, cfg, floor_height):
 
         parts = Parallel(n_jobs=cfg.n_jobs)(delayed(_solve_window)(*a) for a in args)
     blended, mask = blend_windows(scene.n_frames, ranges, [p[0] for p in parts])
-    x = project_bones(blended, scene.bones, lengths)
+    x = set_bone_lengths(blended, scene.bones, lengths, scene.roots)
     extra = {
         "windows": len(ranges),
         "window_projection_shift_max": float(np.abs(x - blended).max()),

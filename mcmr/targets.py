@@ -75,3 +75,23 @@ def root_targets(scene: Scene, scale: np.ndarray, floor_height: float = FLOOR_HE
     roots = scene.positions[:, scene.roots].copy()
     roots[..., UP_AXIS] = floor_height + scale[None, :] * (roots[..., UP_AXIS] - floor_height)
     return roots
+
+
+def set_bone_lengths(
+    directions_from: np.ndarray,
+    bones: np.ndarray,
+    lengths: np.ndarray,
+    roots: np.ndarray,
+    root_positions: np.ndarray | None = None,
+) -> np.ndarray:
+    """Positions whose bones point as in ``directions_from`` (n, m, 3) with the given lengths.
+
+    Built outward from the roots (placed at ``root_positions`` (n, C, 3), default: where they
+    are in ``directions_from``); bones are processed parents first (the stacked order).
+    """
+    out = np.empty_like(directions_from)
+    out[:, roots] = directions_from[:, roots] if root_positions is None else root_positions
+    for b, (j, p) in enumerate(bones):
+        d = directions_from[:, j] - directions_from[:, p]
+        out[:, j] = out[:, p] + lengths[b] * d / np.linalg.norm(d, axis=-1, keepdims=True)
+    return out

@@ -2,8 +2,9 @@
 parallel with joblib) and cross-faded, after the multi-resolution idea of Ho et al. 2014.
 
 Blending two windows' solutions does not keep bone lengths, so the blended frames are
-re-projected: every bone keeps its blended direction and gets its target length, outward from
-the blended root. Frames outside the overlaps are exactly their window's solution.
+re-projected (:func:`mcmr.targets.set_bone_lengths`): every bone keeps its blended direction and
+gets its target length, outward from the blended root. Frames outside the overlaps are
+exactly their window's solution.
 """
 
 from __future__ import annotations
@@ -54,15 +55,3 @@ def blend_windows(
     for s, e in ranges:
         counts[s:e] += 1
     return acc / wsum[:, None, None], counts > 1
-
-
-def project_bones(x: np.ndarray, bones: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """Positions with every bone set to its target length along its current direction.
-
-    Roots stay; bones are processed parents first (the stacked order guarantees it).
-    """
-    out = x.copy()
-    for b, (j, p) in enumerate(bones):
-        d = x[:, j] - x[:, p]
-        out[:, j] = out[:, p] + lengths[b] * d / np.linalg.norm(d, axis=-1, keepdims=True)
-    return out

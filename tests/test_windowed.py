@@ -8,8 +8,8 @@ from mcmr.methods import get_method
 from mcmr.retarget import SolverConfig, retarget
 from mcmr.scenes import loop_with_reverse
 from mcmr.stiffness import stiffness_weights
-from mcmr.targets import target_lengths
-from mcmr.windowed import blend_windows, project_bones, window_ranges
+from mcmr.targets import set_bone_lengths, target_lengths
+from mcmr.windowed import blend_windows, window_ranges
 
 W = {"stiff": 10.0, "normal": 1.0, "loose": 0.1}
 
@@ -35,10 +35,10 @@ def test_blend_of_equal_solutions_is_identity_and_weights_sum_to_one():
     assert (mask == (counts > 1)).all() and mask.any()
 
 
-def test_project_bones_sets_lengths_keeps_directions():
+def test_set_bone_lengths_keeps_directions_and_roots():
     s = two_sticks(5)
     noisy = s.positions + np.random.default_rng(1).normal(scale=0.01, size=s.positions.shape)
-    out = project_bones(noisy, s.bones, 1.5 * s.source_lengths)
+    out = set_bone_lengths(noisy, s.bones, 1.5 * s.source_lengths, s.roots)
     assert relative_bone_error(out, s.bones, 1.5 * s.source_lengths).max() < 1e-12
     np.testing.assert_allclose(out[:, s.roots], noisy[:, s.roots])
 
