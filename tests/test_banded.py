@@ -61,11 +61,15 @@ def test_banded_kkt_residual_and_multipliers():
     n, m = scene.n_frames, scene.n_joints
     rng = np.random.default_rng(3)
     A = sp.random(3 * m * n, 3 * m * n, density=0.0, random_state=0)
-    # A frame-block-diagonal SPD Q plus acceleration-like diagonal couplings.
+    # A frame-block-diagonal SPD Q without cross-axis terms (like the energy's), one random
+    # block per axis, plus acceleration-like diagonal couplings.
     blocks = []
     for _ in range(n):
-        X = rng.normal(size=(3 * m, 3 * m))
-        blocks.append(X @ X.T + np.eye(3 * m))
+        blk = np.zeros((3 * m, 3 * m))
+        for a in range(3):
+            X = rng.normal(size=(m, m))
+            blk[a::3, a::3] = X @ X.T + np.eye(m)
+        blocks.append(blk)
     Q = sp.block_diag(blocks) + A
     for off in (1, 2):
         d = 0.3 * np.ones(3 * m * (n - off))
@@ -87,6 +91,9 @@ def test_banded_rejects_other_structure_and_singular():
     far = sp.identity(N) + sp.diags([np.ones(N - 9 * m)] * 2, [9 * m, -9 * m])
     with pytest.raises(SolverError, match="at most two frames"):
         BandedSolver().prepare(far.tocsc(), n, m)
+    cross = sp.identity(N) + sp.csr_matrix(([0.1, 0.1], ([0, 1], [1, 0])), shape=(N, N))
+    with pytest.raises(SolverError, match="cross-axis"):
+        BandedSolver().prepare(cross.tocsc(), n, m)
     s = BandedSolver()
     s.prepare(sp.csc_matrix((N, N)), n, m)
     with pytest.raises(SolverError, match="not positive definite"):

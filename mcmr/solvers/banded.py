@@ -42,33 +42,34 @@ class BandedSolver:
                 "the banded solver needs frame couplings of at most two frames through diagonal "
                 "blocks (acceleration); this energy has others: use solver.kind=reference"
             )
-        diag = np.zeros((n, s, s))
         on = ~off
-        diag[fr[on], coo.row[on] % s, coo.col[on] % s] = coo.data[on]
+        r, c = coo.row[on] % s, coo.col[on] % s
+        if (r % 3 != c % 3).any():
+            raise SolverError("the banded solver needs an energy without cross-axis terms")
+        # Per-axis blocks of each frame: diag[i, a] is the (m x m) block of axis a.
+        diag = np.zeros((n, 3, n_joints, n_joints))
+        diag[fr[on], r % 3, r // 3, c // 3] = coo.data[on]
         offd = np.zeros((MAX_FRAME_OFFSET, n, s))
         for k in range(1, MAX_FRAME_OFFSET + 1):
             offd[k - 1, : n - k] = Q.diagonal(k * s).reshape(n - k, s) if n > k else 0.0
         self.Q, self.n, self.s, self.diag, self.offd = Q, n, s, diag, offd
-        self._pattern: tuple | None = None
 
-    def _band_pattern(self, k: int):
-        """Index arrays mapping the blocks' upper entries into LAPACK upper band storage."""
-        if self._pattern is not None and self._pattern[0] == k:
-            return self._pattern[1:]
+    def _band(self, blocks: list[np.ndarray], k: int) -> np.ndarray:
+        """LAPACK upper band storage (bandwidth 3k-1) of the block-pentadiagonal reduced Hessian.
+
+        Entry (r, c), r <= c, goes to ab[u + r - c, c]; for the block of frames (f, f + off) and
+        a fixed column q the rows p = 0..k-1 land on consecutive band rows.
+        """
         n, u = self.n, 3 * k - 1
-        p, q = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
-        where = []
-        for off in range(MAX_FRAME_OFFSET + 1):
-            nb = n - off
-            if nb <= 0:
-                where.append((None, None, None))
+        ab = np.zeros((u + 1, n, k))
+        for off, blk in enumerate(blocks):
+            if n - off <= 0:
                 continue
-            i = np.arange(nb)[:, None, None]
-            rows, cols = i * k + p, (i + off) * k + q
-            keep = np.broadcast_to(rows <= cols, (nb, k, k))
-            where.append((keep, (u + rows - cols)[keep], np.broadcast_to(cols, keep.shape)[keep]))
-        self._pattern = (k, u, where)
-        return u, where
+            for q in range(k):
+                top = u - off * k - q
+                rows = q + 1 if off == 0 else k  # diagonal blocks: upper triangle only
+                ab[top : top + rows, off:, q] = blk[:, :rows, q].T
+        return ab.reshape(u + 1, n * k)
 
     def solve(self, c: np.ndarray, lin: BoneLinearisation) -> tuple[np.ndarray, np.ndarray]:
         if self.Q is None:
@@ -83,15 +84,15 @@ class BandedSolver:
             raise SolverError("the bone constraints of a frame are linearly dependent")
         h = np.broadcast_to(lin.lengths, (n, B))[..., None]
         xp = np.einsum("nij,nj->ni", Y, np.linalg.solve(np.swapaxes(R, 1, 2), h)[..., 0])
-        Nt = np.swapaxes(N, 1, 2)
-        blocks = [Nt @ (self.diag @ N)]
+        N = np.ascontiguousarray(N)
+        Nt = np.ascontiguousarray(np.swapaxes(N, 1, 2))
+        QN = np.empty_like(N)
+        for a in range(3):  # Q has no cross-axis terms: one (m x m) product per axis
+            QN[:, a::3] = self.diag[:, a] @ N[:, a::3]
+        blocks = [Nt @ QN]
         for off in range(1, MAX_FRAME_OFFSET + 1):
             blocks.append((Nt[: n - off] * self.offd[off - 1, : n - off, None, :]) @ N[off:])
-        u, where = self._band_pattern(k)
-        ab = np.zeros((u + 1, n * k))
-        for blk, (keep, r_idx, c_idx) in zip(blocks, where, strict=True):
-            if keep is not None:
-                ab[r_idx, c_idx] = blk[keep]
+        ab = self._band(blocks, k)
         try:
             cf = sla.cholesky_banded(ab, lower=False, check_finite=False)
         except np.linalg.LinAlgError:
