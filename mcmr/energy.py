@@ -145,17 +145,6 @@ def linearise_bones(x: np.ndarray, bones: np.ndarray, lengths: np.ndarray) -> Bo
     return BoneLinearisation(u, bones, np.asarray(lengths, dtype=np.float64), x.shape[1])
 
 
-def bone_constraints(
-    x: np.ndarray, bones: np.ndarray, lengths: np.ndarray
-) -> tuple[sp.csr_matrix, np.ndarray]:
-    """Bone-length constraints linearised at ``x`` (n, m, 3) as (H (n B, 3mn), h (n B,)).
-
-    For bone (a, b) with unit direction u = (x_a - x_b)/|x_a - x_b|: u . (x'_a - x'_b) = l.
-    """
-    lin = linearise_bones(x, bones, lengths)
-    return lin.H, lin.h
-
-
 def relative_bone_error(x: np.ndarray, bones: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """(n, B) |len - target| / target for positions ``x`` (n, m, 3)."""
     cur = np.linalg.norm(x[:, bones[:, 0]] - x[:, bones[:, 1]], axis=-1)

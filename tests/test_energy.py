@@ -7,7 +7,6 @@ from helpers import two_sticks
 from mcmr.energy import (
     QuadraticTerm,
     assemble,
-    bone_constraints,
     joint_selector,
     laplacian_operator,
     linearise_bones,
@@ -109,7 +108,8 @@ def test_bone_jacobian_is_the_derivative_of_length(tiny):
     scene, _ = tiny
     rng = np.random.default_rng(2)
     x = scene.positions + rng.normal(scale=0.05, size=scene.positions.shape)
-    H, h = bone_constraints(x, scene.bones, scene.source_lengths)
+    lin = linearise_bones(x, scene.bones, scene.source_lengths)
+    H, h = lin.H, lin.h
     b = scene.bones
     length = lambda y: np.linalg.norm(y[:, b[:, 0]] - y[:, b[:, 1]], axis=-1).ravel()  # noqa: E731
     # |d| is homogeneous of degree one, so H x equals the current lengths exactly.
