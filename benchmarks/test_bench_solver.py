@@ -165,3 +165,45 @@ def test_bench_windowed_quality_250(benchmark, conf_dir, data_dir, real_scenes):
         mean_diff_to_full_m=float(diff.mean()),
     )
     assert diff.max() < 0.05
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_bench_banded_cholesky_floor(benchmark, conf_dir, data_dir, real_scenes, precision):
+    """The banded Cholesky of one linearisation alone (DB-WS high_five 2.0x, source pose).
+
+    A run needs one factorisation per linearisation (13 here), so ``floor_s_per_frame`` is what
+    the factorisations alone cost per frame: the lower bound of this solver's total time.
+    """
+    import scipy.linalg as sla
+    from scipy.linalg import lapack
+
+    from mcmr.energy import linearise_bones
+    from mcmr.methods import get_method
+    from mcmr.retarget import space_time_energy
+    from mcmr.solvers.banded import BandedSolver
+
+    run = compose_run(conf_dir, data_dir, "method=db_ws", "target.scales=[2.0,1.0]")
+    scene = real_scenes["high_five"]
+    result, lengths = solve(run, scene)
+    method = get_method(run.method.name)
+    meshes, _ = build_meshes(scene.positions, method.mesh, run.mesh.n_neighbors)
+    S = np.ones((scene.n_joints, 3))
+    energy = space_time_energy(scene, meshes, S, run.solver)
+    solver = BandedSolver()
+    solver.prepare(energy.Q, scene.n_frames, scene.n_joints)
+    _, _, _, ab = solver.reduce(linearise_bones(scene.positions, scene.bones, lengths))
+    if precision == "float32":
+        ab32 = ab.astype(np.float32)
+        out = benchmark(lapack.spbtrf, ab32, lower=0)
+        assert out[1] == 0
+    else:
+        benchmark(sla.cholesky_banded, ab, lower=False, check_finite=False)
+    t = benchmark.stats.stats.mean if benchmark.stats else float("nan")
+    iters = result.stats["iterations"]
+    benchmark.extra_info.update(
+        n=ab.shape[1],
+        bandwidth=ab.shape[0] - 1,
+        iterations=iters,
+        floor_s_per_frame=t * iters / scene.n_frames,
+        paper_target_s_per_frame=0.41 / 100,
+    )

@@ -17,6 +17,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 
 from mcmr.conventions import FLOOR_HEIGHT
 from mcmr.energy import (
@@ -200,16 +201,27 @@ def _subproblem(scene: Scene, meshes: InteractionMeshes, group: np.ndarray):
     return sub, joints, bones, InteractionMeshes(meshes.kind, edges, len(joints))
 
 
-def _space_time(
-    scene: Scene,
-    meshes: InteractionMeshes,
-    lengths: np.ndarray,
-    S: np.ndarray,
-    cfg: SolverConfig,
-    floor_height: float,
-) -> tuple[np.ndarray, int, float, np.ndarray, str]:
-    """The morph-step loop on one (connected) problem; returns x, iterations, error, per-step
-    errors and the linear solver's name."""
+@dataclass
+class SpaceTimeEnergy:
+    """The fixed quadratic part of one scene's problem (built once per run).
+
+    Attributes:
+        Q: (3mn, 3mn) assembled Hessian of the Laplacian, acceleration and pin terms.
+        L: the Laplacian operator (its target is re-measured per morph step).
+        lap, acc, pin: the terms, whose targets give the right-hand side.
+    """
+
+    Q: sp.csc_matrix
+    L: sp.csr_matrix
+    lap: QuadraticTerm
+    acc: QuadraticTerm
+    pin: QuadraticTerm
+
+
+def space_time_energy(
+    scene: Scene, meshes: InteractionMeshes, S: np.ndarray, cfg: SolverConfig
+) -> SpaceTimeEnergy:
+    """Assemble the energy terms of ``scene`` with stiffness ``S`` (m, 3)."""
     n, m = scene.n_frames, scene.n_joints
     V = scene.positions
     v = V.ravel()
@@ -222,9 +234,26 @@ def _space_time(
     P = joint_selector(scene.roots, n, m)
     pin = QuadraticTerm("pin", P, np.full(P.shape[0], cfg.pin_weight), P @ v)
     Q, _ = assemble([lap, acc, pin])
+    return SpaceTimeEnergy(Q, L, lap, acc, pin)
+
+
+def _space_time(
+    scene: Scene,
+    meshes: InteractionMeshes,
+    lengths: np.ndarray,
+    S: np.ndarray,
+    cfg: SolverConfig,
+    floor_height: float,
+) -> tuple[np.ndarray, int, float, np.ndarray, str]:
+    """The morph-step loop on one (connected) problem; returns x, iterations, error, per-step
+    errors and the linear solver's name."""
+    n, m = scene.n_frames, scene.n_joints
+    V = scene.positions
+    energy = space_time_energy(scene, meshes, S, cfg)
+    L, lap, pin = energy.L, energy.lap, energy.pin
     linear_solver = make_solver(cfg.kind)
-    linear_solver.prepare(Q, n, m)
-    c_fixed = acc.rhs()
+    linear_solver.prepare(energy.Q, n, m)
+    c_fixed = energy.acc.rhs()
 
     final_scale = height_scales(scene, lengths)
     src_len = scene.source_lengths

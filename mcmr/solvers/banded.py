@@ -71,19 +71,22 @@ class BandedSolver:
                 ab[top : top + rows, off:, q] = blk[:, :rows, q].T
         return ab.reshape(u + 1, n * k)
 
-    def solve(self, c: np.ndarray, lin: BoneLinearisation) -> tuple[np.ndarray, np.ndarray]:
+    def reduce(self, lin: BoneLinearisation):
+        """Eliminate each frame's constraints.
+
+        Returns (Y, N, R, ab): per frame H_i^T = [Y_i N_i] [R_i; 0], and ``ab`` the reduced
+        Hessian N^T Q N in LAPACK upper band storage.
+        """
         if self.Q is None:
             raise SolverError("solver used before prepare()")
-        n, s = self.n, self.s
+        n = self.n
         Hb = lin.frame_blocks()  # (n, B, s)
         B = Hb.shape[1]
-        k = s - B
+        k = self.s - B
         Qf, Rf = np.linalg.qr(np.swapaxes(Hb, 1, 2), mode="complete")
         Y, N, R = Qf[:, :, :B], Qf[:, :, B:], Rf[:, :B, :]
         if (np.abs(np.diagonal(R, axis1=1, axis2=2)) < 1e-12).any():
             raise SolverError("the bone constraints of a frame are linearly dependent")
-        h = np.broadcast_to(lin.lengths, (n, B))[..., None]
-        xp = np.einsum("nij,nj->ni", Y, np.linalg.solve(np.swapaxes(R, 1, 2), h)[..., 0])
         N = np.ascontiguousarray(N)
         Nt = np.ascontiguousarray(np.swapaxes(N, 1, 2))
         QN = np.empty_like(N)
@@ -92,7 +95,14 @@ class BandedSolver:
         blocks = [Nt @ QN]
         for off in range(1, MAX_FRAME_OFFSET + 1):
             blocks.append((Nt[: n - off] * self.offd[off - 1, : n - off, None, :]) @ N[off:])
-        ab = self._band(blocks, k)
+        return Y, N, R, self._band(blocks, k)
+
+    def solve(self, c: np.ndarray, lin: BoneLinearisation) -> tuple[np.ndarray, np.ndarray]:
+        n, s = self.n, self.s
+        Y, N, R, ab = self.reduce(lin)
+        B, k = R.shape[1], N.shape[2]
+        h = np.broadcast_to(lin.lengths, (n, B))[..., None]
+        xp = np.einsum("nij,nj->ni", Y, np.linalg.solve(np.swapaxes(R, 1, 2), h)[..., 0])
         try:
             cf = sla.cholesky_banded(ab, lower=False, check_finite=False)
         except np.linalg.LinAlgError:
