@@ -8,9 +8,18 @@ defaults:
   - method: db_ws
   - metrics: default
   - _self_
+  - experiment: null   # experiment=paper_table1 etc.: one file per paper table or figure
 
 # Where the motion files live: MCMR_DATA_DIR, else ./data (fill it with `mcmr data fetch`).
 data_dir: ${oc.env:MCMR_DATA_DIR,data}
+
+# A sweep run again into the same directory skips the jobs that completed (same overrides).
+resume: false
+# Set by the experiment files; recorded in every metrics.json.
+experiment_name: null
+
+timing:
+  repeats: 1   # solves per job; reported times are the mean (the paper averaged 5-10 runs)
 
 target:
   # One uniform scale per character (null: all 1.0), e.g. target.scales=[2.0,1.0].
@@ -27,3 +36,6 @@ hydra:
   job:
     name: mcmr
     chdir: false
+  callbacks:
+    sweep_outcome:
+      _target_: mcmr.hydra_callbacks.SweepOutcome

@@ -1,6 +1,10 @@
 """The ``mcmr`` command: thin wrappers that turn arguments and configs into library calls.
 
 mcmr run [HYDRA_OVERRIDES...]     one retargeting job (or a sweep with -m), Hydra-configured
+mcmr report SWEEP_DIR... [--out DIR]
+                                  tables (CSV, Markdown, HTML) and figures of finished sweeps
+mcmr reproduce [--out DIR] [--work DIR] [--fresh] [OVERRIDES...]
+                                  run the paper's experiments, write results/paper/
 mcmr data fetch [--from DIR] ...  fill the data directory with the motion files
 mcmr data list                    show the data files and whether they are present
 """
@@ -49,38 +53,58 @@ def _run_hydra(args: list[str]) -> int:
     from omegaconf import DictConfig
 
     from mcmr.config import parse_run_config
-    from mcmr.pipeline import run_to_dir, write_failure
+    from mcmr.jobs import run_job
 
     failed: list[str] = []
 
     @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
     def app(cfg: DictConfig) -> None:
-        out = Path(HydraConfig.get().runtime.output_dir)
+        hc = HydraConfig.get()
+        out = Path(hc.runtime.output_dir)
+        overrides = list(hc.overrides.task)
+        run, cfg_error = None, None
         try:
             run = parse_run_config(cfg)
-            metrics = run_to_dir(run, out)
         except McmrError as e:
-            write_failure(out, e)
-            log.error("job failed: %s", e)
-            print(f"mcmr run: error: {e}", file=sys.stderr)
+            cfg_error = e
+        resume = bool(run.resume) if run else False
+        job = run_job(run, out, overrides, resume=resume, config_error=cfg_error)
+        if job.status == "failed":
+            log.error("job failed: %s", job.error)
+            print(f"mcmr run: error: {job.error}", file=sys.stderr)
             failed.append(str(out))
             return
+        if job.status == "skipped":
+            log.info("already complete, skipped: %s", out)
+            return
+        m = job.metrics
         log.info(
             "%s on %s: %d frames, %.4f s/frame, bone error %.2e -> %s",
-            metrics["method"],
-            metrics["sequence"],
-            metrics["n_frames"],
-            metrics["t_total_per_frame"],
-            metrics["bone_err_max"],
+            m["method"],
+            m["sequence"],
+            m["n_frames"],
+            m["t_total_per_frame"],
+            m["bone_err_max"],
             out,
         )
 
+    from mcmr.hydra_callbacks import SweepOutcome
+
+    SweepOutcome.last = None
     saved = sys.argv
     sys.argv = ["mcmr run", *args]
     try:
         app()
     finally:
         sys.argv = saved
+    sweep = SweepOutcome.last
+    if sweep is not None:
+        print(
+            "mcmr run: sweep finished: " + ", ".join(f"{v} {k}" for k, v in sweep.items()),
+            file=sys.stderr,
+        )
+        if sweep["failed"] or sweep["incomplete"]:
+            return 1
     return 1 if failed else 0
 
 
@@ -109,6 +133,46 @@ def _data(args: list[str]) -> int:
     return 0
 
 
+def _report(args: list[str]) -> int:
+    from mcmr.report.build import write_report
+
+    p = argparse.ArgumentParser(prog="mcmr report", description="Tables and figures of sweeps.")
+    p.add_argument("sweep_dirs", nargs="+", type=Path, help="sweep directories (mcmr run -m)")
+    p.add_argument("--out", type=Path, help="output directory (default: SWEEP_DIR/report)")
+    ns = p.parse_args(args)
+    out = ns.out or ns.sweep_dirs[0] / "report"
+    res = write_report(ns.sweep_dirs, out, " ".join(["mcmr report", *args]))
+    counts = ", ".join(f"{v} {k}" for k, v in res["jobs"].items())
+    print(f"mcmr report: {counts}; {len(res['files'])} files in {out}")
+    return 0
+
+
+def _reproduce(args: list[str]) -> int:
+    from mcmr.reproduce import EXPERIMENTS, reproduce
+
+    p = argparse.ArgumentParser(
+        prog="mcmr reproduce",
+        description="Run the paper's experiments and write every table and figure.",
+    )
+    p.add_argument("--out", type=Path, default=Path("results/paper"), help="results directory")
+    p.add_argument("--work", type=Path, default=Path("outputs/reproduce"), help="job outputs")
+    p.add_argument("--fresh", action="store_true", help="re-run jobs already complete")
+    p.add_argument(
+        "--only", nargs="+", choices=EXPERIMENTS, default=list(EXPERIMENTS), metavar="EXP"
+    )
+    p.add_argument("overrides", nargs="*", help="Hydra overrides appended to every experiment")
+    ns = p.parse_args(args)
+    res = reproduce(
+        ns.out, ns.work, ns.overrides, ns.only, ns.fresh, " ".join(["mcmr reproduce", *args])
+    )
+    for exp, counts in res["jobs"].items():
+        print(f"{exp}: " + ", ".join(f"{v} {k}" for k, v in counts.items()))
+    for c in res["claims"]:
+        print(f"[{c.verdict}] {c.claim}: {c.measured}")
+    print(f"mcmr reproduce: {res['elapsed']:.0f} s; summary in {ns.out / 'summary.md'}")
+    return 0
+
+
 USAGE = __doc__ or ""
 
 
@@ -123,6 +187,10 @@ def main(argv: list[str] | None = None) -> int:
             return _run_hydra(rest)
         if cmd == "data":
             return _data(rest)
+        if cmd == "report":
+            return _report(rest)
+        if cmd == "reproduce":
+            return _reproduce(rest)
     except McmrError as e:
         print(f"mcmr {cmd}: error: {e}", file=sys.stderr)
         return 1

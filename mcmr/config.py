@@ -40,8 +40,11 @@ class SequenceConfig:
     stop: int | None = None
     fps: float | None = None
     contact: list[str] | None = None
+    loop_to: int | None = None
 
     def validate(self) -> None:
+        if self.loop_to is not None and self.loop_to < 2:
+            raise ConfigError(f"sequence.loop_to must be null or >= 2 frames, got {self.loop_to}")
         if len(self.characters) < 1:
             raise ConfigError(f"sequence.characters of {self.name!r} is empty")
         if self.unit <= 0:
@@ -149,6 +152,17 @@ class TargetConfig:
 
 
 @dataclass
+class TimingConfig:
+    """How timings are measured: each job solves ``repeats`` times and reports the mean."""
+
+    repeats: int = 1
+
+    def validate(self) -> None:
+        if self.repeats < 1:
+            raise ConfigError(f"timing.repeats must be >= 1, got {self.repeats}")
+
+
+@dataclass
 class RunConfig:
     """Everything one ``mcmr run`` job needs."""
 
@@ -160,7 +174,10 @@ class RunConfig:
     method: MethodConfig = field(default_factory=MethodConfig)
     target: TargetConfig = field(default_factory=TargetConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
     data_dir: str = "data"
+    experiment_name: str | None = None
+    resume: bool = False
 
 
 def parse_run_config(cfg: DictConfig | dict) -> RunConfig:
@@ -176,6 +193,6 @@ def parse_run_config(cfg: DictConfig | dict) -> RunConfig:
         key = getattr(e, "full_key", None)
         msg = str(e).splitlines()[0]
         raise ConfigError(f"config key {key!r}: {msg}" if key else f"config: {msg}") from None
-    for part in (run.sequence, run.skeleton, run.mesh, run.method, run.metrics):
+    for part in (run.sequence, run.skeleton, run.mesh, run.method, run.metrics, run.timing):
         part.validate()
     return run

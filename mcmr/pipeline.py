@@ -22,6 +22,7 @@ from mcmr.joints import JointSelection
 from mcmr.metrics import Skeletons, compute_metrics
 from mcmr.retarget import RetargetResult, retarget
 from mcmr.scene import Character, Scene, make_scene
+from mcmr.scenes import loop_with_reverse
 from mcmr.stiffness import stiffness_weights
 from mcmr.targets import target_lengths
 
@@ -49,7 +50,8 @@ def load_scene(seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None) 
         Character(c.name, load_bvh_motion(locate(c.file, data_dir), opts, sel))
         for c in seq.characters
     ]
-    return make_scene(chars)
+    scene = make_scene(chars)
+    return scene if seq.loop_to is None else loop_with_reverse(scene, seq.loop_to)
 
 
 def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
@@ -75,6 +77,29 @@ def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
     return result, lengths
 
 
+TIMED = ("t_pre", "t_retarget")
+
+
+def solve_timed(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
+    """:func:`solve` ``run.timing.repeats`` times; timings become the mean over the repeats.
+
+    Adds ``repeats``, ``<t>_std`` and ``repeats_identical`` (every repeat gave the same positions,
+    bit for bit) to the stats.
+    """
+    runs = [solve(run, scene) for _ in range(run.timing.repeats)]
+    result, lengths = runs[-1]
+    stats = dict(result.stats)
+    n = scene.n_frames
+    for key in TIMED:
+        t = np.array([r.stats[key] for r, _ in runs])
+        stats[key], stats[f"{key}_std"] = float(t.mean()), float(t.std())
+        stats[f"{key}_per_frame"] = stats[key] / n
+    stats["t_total_per_frame"] = (stats["t_pre"] + stats["t_retarget"]) / n
+    stats["repeats"] = len(runs)
+    stats["repeats_identical"] = all(np.array_equal(r.positions, result.positions) for r, _ in runs)
+    return RetargetResult(result.positions, stats, result.meshes), lengths
+
+
 def quality_metrics(run: RunConfig, scene: Scene, result: RetargetResult, lengths) -> dict:
     """The quality metrics of ``result`` (positions only; see :mod:`mcmr.metrics`)."""
     sk = Skeletons(scene.joint_names, scene.parents, scene.character)
@@ -90,6 +115,7 @@ def job_metrics(
     out: dict[str, Any] = {
         "sequence": run.sequence.name,
         "sequence_kind": run.sequence.kind,
+        "experiment": run.experiment_name,
         "method": run.method.name,
         "method_label": run.method.label,
         "mesh": run.method.mesh,
@@ -133,6 +159,16 @@ def write_json(path: Path, data: dict) -> None:
     _atomic_write(path, w)
 
 
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (a reader never sees a partial file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def w(tmp: str) -> None:
+        Path(tmp).write_text(text)
+
+    _atomic_write(path, w)
+
+
 def _json_default(o: Any) -> Any:
     if isinstance(o, np.generic):
         return o.item()
@@ -161,12 +197,13 @@ def write_outputs(out_dir: Path, scene: Scene, result: RetargetResult, metrics: 
     write_json(out_dir / STATUS_JSON, {"status": "ok"})
 
 
-def write_failure(out_dir: Path, error: BaseException) -> None:
+def write_failure(out_dir: Path, error: BaseException, extra: dict | None = None) -> None:
     """Record a failed job: ``status.json`` with the error; no metrics or outputs."""
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in (OUTPUT_NPZ, METRICS_JSON):
         (out_dir / name).unlink(missing_ok=True)
     data = {"status": "failed", "error_type": type(error).__name__, "error": str(error)}
+    data.update(extra or {})
     stats = getattr(error, "stats", None)
     if stats:
         data["stats"] = {k: v for k, v in stats.items() if not isinstance(v, list | tuple)}
@@ -175,11 +212,19 @@ def write_failure(out_dir: Path, error: BaseException) -> None:
     write_json(out_dir / STATUS_JSON, data)
 
 
-def run_to_dir(run: RunConfig, out_dir: str | os.PathLike) -> dict[str, Any]:
-    """Load, retarget and write one job into ``out_dir``; returns its metrics."""
+def run_to_dir(
+    run: RunConfig,
+    out_dir: str | os.PathLike,
+    scene: Scene | None = None,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Load (unless ``scene`` is given), retarget and write one job into ``out_dir``; returns its
+    metrics (``extra`` is added to them, e.g. the job's overrides)."""
     out = Path(out_dir)
-    scene = load_scene(run.sequence, run.skeleton, run.data_dir)
-    result, lengths = solve(run, scene)
+    if scene is None:
+        scene = load_scene(run.sequence, run.skeleton, run.data_dir)
+    result, lengths = solve_timed(run, scene)
     metrics = job_metrics(run, scene, result, quality_metrics(run, scene, result, lengths))
+    metrics.update(extra or {})
     write_outputs(out, scene, result, metrics)
     return metrics

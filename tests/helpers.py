@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 
 from mcmr.motion import Motion
@@ -57,4 +61,17 @@ def two_sticks(n: int = 8) -> Scene:
             Character("A", stick_motion(n, -0.3, 0.0, 0.0)),
             Character("B", stick_motion(n, 0.3, np.pi, 1.0)),
         ]
+    )
+
+
+def mcmr(*args: str, env: dict | None = None, cwd=None, timeout: float = 600):
+    """Run the ``mcmr`` command (as ``python -m mcmr.cli``) and capture its output."""
+    e = {**os.environ, **(env or {})}
+    return subprocess.run(
+        [sys.executable, "-m", "mcmr.cli", *args],
+        capture_output=True,
+        text=True,
+        env=e,
+        cwd=cwd,
+        timeout=timeout,
     )

@@ -1,12 +1,10 @@
 """`mcmr run` through the console script, into temporary directories."""
 
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from helpers import mcmr
 
 QUALITY = {
     "bone_err_mean",
@@ -37,18 +35,6 @@ REQUIRED = QUALITY | {
     "bone_err_max",
     "converged",
 }
-
-
-def mcmr(*args, env=None, cwd=None):
-    e = {**os.environ, **(env or {})}
-    return subprocess.run(
-        [sys.executable, "-m", "mcmr.cli", *args],
-        capture_output=True,
-        text=True,
-        env=e,
-        cwd=cwd,
-        timeout=600,
-    )
 
 
 def test_run_writes_npz_and_metrics(data_dir, tmp_path):

@@ -1,0 +1,82 @@
+"""One job of a sweep, run so that a sweep loses nothing.
+
+A job directory holds ``status.json`` (``running`` while it works, then ``ok`` or ``failed``),
+and, when it succeeded, ``metrics.json`` and ``retargeted.npz``. Both the Hydra entry point
+(``mcmr run``) and ``mcmr reproduce`` run jobs through :func:`run_job`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcmr.config import RunConfig
+from mcmr.errors import McmrError
+from mcmr.pipeline import METRICS_JSON, STATUS_JSON, run_to_dir, write_failure, write_json
+from mcmr.scene import Scene
+
+log = logging.getLogger("mcmr")
+
+
+@dataclass
+class JobOutcome:
+    """What happened to one job: status 'ok', 'failed' or 'skipped' (already complete)."""
+
+    status: str
+    out_dir: Path
+    metrics: dict[str, Any] = field(default_factory=dict)
+    error: str | None = None
+
+
+def read_status(out_dir: Path) -> dict[str, Any] | None:
+    """The job's ``status.json`` as a dict, or None if absent or unreadable."""
+    try:
+        return json.loads((out_dir / STATUS_JSON).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def is_complete(out_dir: Path, overrides: list[str]) -> bool:
+    """True if ``out_dir`` holds a successful job with exactly these overrides."""
+    st = read_status(out_dir)
+    if not st or st.get("status") != "ok" or not (out_dir / METRICS_JSON).is_file():
+        return False
+    try:
+        recorded = json.loads((out_dir / METRICS_JSON).read_text()).get("overrides")
+    except (OSError, ValueError):
+        return False
+    return recorded == list(overrides)
+
+
+def run_job(
+    run: RunConfig | None,
+    out_dir: str | Path,
+    overrides: list[str],
+    scene: Scene | None = None,
+    resume: bool = False,
+    config_error: McmrError | None = None,
+) -> JobOutcome:
+    """Run one job into ``out_dir``; never raises for a failing job (except on interrupt).
+
+    ``config_error``: the job's config did not validate; it is recorded as a failed job.
+    """
+    out = Path(out_dir)
+    overrides = list(overrides)
+    if resume and is_complete(out, overrides):
+        return JobOutcome("skipped", out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / STATUS_JSON, {"status": "running", "overrides": overrides})
+    try:
+        if config_error is not None:
+            raise config_error
+        assert run is not None
+        metrics = run_to_dir(run, out, scene, {"overrides": overrides})
+    except Exception as e:  # a failing job must not stop the sweep; recorded with its type
+        write_failure(out, e, {"overrides": overrides})
+        if not isinstance(e, McmrError):
+            log.exception("job %s failed with an unexpected error", out)
+        return JobOutcome("failed", out, error=f"{type(e).__name__}: {e}")
+    return JobOutcome("ok", out, metrics)

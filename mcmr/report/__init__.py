@@ -1,0 +1,1 @@
+"""Reports of sweeps: collect job directories into tables (pandas) and figures (matplotlib)."""

@@ -1,0 +1,140 @@
+"""``mcmr report``: from sweep directories to CSV, Markdown/HTML tables and PNG figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from mcmr.pipeline import atomic_write_text
+from mcmr.provenance import header_lines, provenance
+from mcmr.report import plots
+from mcmr.report.collect import collect, long_format, status_counts
+from mcmr.report.tables import quality_table, table_1a, table_1b, table_1c, to_markdown, write_table
+
+TABLES = (
+    ("table1a", "Table 1a: pre-processing time per frame and connections per joint", table_1a),
+    ("table1b", "Table 1b: retargeting time per frame without and with stiffness", table_1b),
+    ("table1c", "Table 1c: total time per frame of the four methods", table_1c),
+    ("quality", "Quality per sequence and method (one row per job)", quality_table),
+)
+SCALE_METRICS = {
+    "interaction_err_mean": "interaction error (m)",
+    "contact_kept": "contacts kept",
+    "spine_squash_c0": "spine squash (A)",
+    "pose_dev_stiff_deg": "pose dev. stiff (deg)",
+    "floor_penetration_max": "floor penetration (m)",
+    "foot_skate": "foot skate (m/s)",
+}
+N_METRICS = {
+    "mean_connections": "connections per joint",
+    "interaction_err_mean": "interaction error (m)",
+    "spine_squash_c0": "spine squash (A)",
+    "t_total_per_frame": "time per frame (s)",
+}
+
+
+def load_jobs(sweep_dirs: list[Path]) -> pd.DataFrame:
+    """Every job of every sweep directory, with a ``sweep`` column."""
+    parts = []
+    for d in sweep_dirs:
+        df = collect(d)
+        df.insert(0, "sweep", Path(d).name)
+        parts.append(df)
+    return pd.concat(parts, ignore_index=True)
+
+
+def _contact(sequence: str) -> list[str] | None:
+    try:
+        from mcmr.cli import compose_run_config
+
+        return compose_run_config(f"sequence={sequence}").sequence.contact
+    except Exception:  # noqa: BLE001 - an unknown sequence just has no contact frame
+        return None
+
+
+def write_figures(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
+    """The figures the jobs allow (a figure needs its swept variable to take several values)."""
+    made: list[Path] = []
+    ok = df[df["status"] == "ok"]
+    if ok.empty:
+        return made
+    default_n = ok["n_neighbors"].isna() | (ok["n_neighbors"] == 12)
+    shortest = ok["n_frames"] == ok.groupby("sequence")["n_frames"].transform("min")
+    fig4 = ok[(ok["scales"] == "2,1") & shortest & default_n]
+    for seq, g in fig4.groupby("sequence"):
+        p = out / f"figure4_{seq}.png"
+        if plots.figure4(g, _contact(seq), p, footer):
+            made.append(p)
+    scales = ok["scales"].map(plots.first_scale)
+    if scales.nunique() > 2:
+        sub = ok[default_n & shortest]
+        p = out / "quality_vs_scale.png"
+        if plots.quality_vs_scale(sub, p, footer, SCALE_METRICS):
+            made.append(p)
+    if ok["n_frames"].nunique() > 2:
+        longest = ok.groupby("sequence")["n_frames"].transform("nunique") > 2
+        p = out / "time_vs_frames.png"
+        if plots.time_vs_frames(ok[longest], p, footer):
+            made.append(p)
+    if ok["n_neighbors"].nunique() > 2:
+        p = out / "neighbors.png"
+        if plots.vs_neighbors(ok[ok["scales"] == "2,1"], p, footer, N_METRICS):
+            made.append(p)
+    return made
+
+
+def write_report(
+    sweep_dirs: list[str | Path], out_dir: str | Path, command: str | None = None
+) -> dict:
+    """Collect the jobs of ``sweep_dirs`` and write every table and figure into ``out_dir``.
+
+    Returns {'jobs': status counts, 'files': written paths}.
+    """
+    dirs = [Path(d) for d in sweep_dirs]
+    df = load_jobs(dirs)  # first: a bad sweep directory fails before anything is written
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    prov = provenance(command)
+    header = header_lines(prov)
+    files: list[Path] = []
+    body = "".join(f"# {h}\n" for h in header)
+    atomic_write_text(
+        out / "jobs.csv", body + df.drop(columns=["dir"], errors="ignore").to_csv(index=False)
+    )
+    atomic_write_text(out / "jobs_long.csv", body + long_format(df).to_csv(index=False))
+    files += [out / "jobs.csv", out / "jobs_long.csv"]
+    sections = []
+    for name, title, make in TABLES:
+        t = make(df)
+        write_table(t, out, name, title, header)
+        files += [out / f"{name}.{ext}" for ext in ("csv", "md", "html")]
+        sections.append(f"## {title}\n\n{to_markdown(t)}")
+    footer = (
+        f"{prov['command']} | commit {prov['commit'][:12]} | {prov['date']} | {prov['machine']}"
+    )
+    figs = write_figures(df, out, footer)
+    files += figs
+    counts = status_counts(df)
+    lines = [*(f"<!-- {h} -->" for h in header), "", "# Sweep report", ""]
+    lines.append("Sweeps: " + ", ".join(f"`{d}`" for d in dirs))
+    lines.append("")
+    lines.append("Jobs: " + ", ".join(f"{v} {k}" for k, v in counts.items()))
+    lines.append("")
+    bad = df[df["status"] != "ok"]
+    if len(bad):
+        lines += [
+            "## Jobs not completed",
+            "",
+            to_markdown(
+                bad[["sweep", "job", "status", "error", "overrides"]]
+                .fillna("")
+                .reset_index(drop=True)
+            ),
+            "",
+        ]
+    lines += sections
+    lines += [f"![{f.stem}]({f.name})\n" for f in figs]
+    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
+    files.append(out / "report.md")
+    return {"jobs": counts, "files": files, "frame": df}

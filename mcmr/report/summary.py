@@ -1,0 +1,211 @@
+"""The paper's claims beside what a run measured, each with a verdict computed from the data.
+
+Verdicts: ``reproduced``, ``partly reproduced``, ``not reproduced`` or ``not measured`` (the jobs
+needed are absent); the rule of each is written next to it in the summary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+
+@dataclass
+class Claim:
+    claim: str
+    paper: str
+    measured: str
+    verdict: str
+    rule: str
+
+
+def _ok(df: pd.DataFrame, **eq) -> pd.DataFrame:
+    d = df[df["status"] == "ok"]
+    for k, v in eq.items():
+        if k not in d:
+            return d.iloc[0:0]
+        d = d[d[k] == v]
+    return d
+
+
+def _per_seq(d: pd.DataFrame, col: str) -> dict[str, float]:
+    return {s: float(g[col].mean()) for s, g in d.groupby("sequence")}
+
+
+def _fmt_seq(values: dict[str, float], fmt: str) -> str:
+    return ", ".join(f"{s} {format(v, fmt)}" for s, v in values.items())
+
+
+def _none(claim: str, paper: str, rule: str) -> Claim:
+    return Claim(claim, paper, "no jobs for this claim", "not measured", rule)
+
+
+def preprocessing(t1: pd.DataFrame) -> Claim:
+    claim = "Pre-processing is a little slower with the distance-based mesh than with Delaunay"
+    paper = "DB / Delaunay pre-processing time: 1.71 (high-five), 1.70 (handshake)"
+    rule = "reproduced if DB / Delaunay > 1 on every sequence"
+    d = _ok(t1, scales="2,1")
+    if d.empty or not {"delaunay", "knn"} <= set(d["mesh"]):
+        return _none(claim, paper, rule)
+    r = {}
+    for s, g in d.groupby("sequence"):
+        r[s] = (
+            g[g.mesh == "knn"]["t_pre_per_frame"].mean()
+            / g[g.mesh == "delaunay"]["t_pre_per_frame"].mean()
+        )
+    verdict = "reproduced" if all(v > 1 for v in r.values()) else "not reproduced"
+    return Claim(claim, paper, "DB / Delaunay: " + _fmt_seq(r, ".2f"), verdict, rule)
+
+
+def stiffness_speed(t1: pd.DataFrame) -> Claim:
+    claim = "Stiffness cuts the retargeting time"
+    paper = "DB-WOS / DB-WS retargeting time: 26.5 (high-five), 22.4 (handshake)"
+    rule = "reproduced if DB-WOS / DB-WS >= 2 on every sequence, partly if > 1.1"
+    d = _ok(t1, scales="2,1")
+    wos, ws = _ok(d, method="db_wos"), _ok(d, method="db_ws")
+    if wos.empty or ws.empty:
+        return _none(claim, paper, rule)
+    a, b = _per_seq(wos, "t_retarget_per_frame"), _per_seq(ws, "t_retarget_per_frame")
+    ia, ib = _per_seq(wos, "iterations"), _per_seq(ws, "iterations")
+    r = {s: a[s] / b[s] for s in a if s in b}
+    verdict = (
+        "reproduced"
+        if all(v >= 2 for v in r.values())
+        else "partly reproduced"
+        if all(v > 1.1 for v in r.values())
+        else "not reproduced"
+    )
+    its = ", ".join(f"{s} {ia[s]:.0f} vs {ib[s]:.0f}" for s in r)
+    measured = f"DB-WOS / DB-WS: {_fmt_seq(r, '.2f')} (linearisations {its})"
+    return Claim(claim, paper, measured, verdict, rule)
+
+
+def delaunay_connections(t1: pd.DataFrame) -> Claim:
+    claim = "Delaunay tetrahedralisation gives about 12 connections per joint"
+    paper = "12.06 (high-five), 12.28 (handshake), 11.4-12.3 over all five, 25-34 joints/subject"
+    rule = "reproduced if within 10% of 12, partly if within 25%"
+    d = _ok(t1, mesh="delaunay")
+    if d.empty:
+        return _none(claim, paper, rule)
+    c = _per_seq(d, "mean_connections")
+    dev = max(abs(v / 12.0 - 1) for v in c.values())
+    verdict = (
+        "reproduced" if dev <= 0.1 else "partly reproduced" if dev <= 0.25 else "not reproduced"
+    )
+    joints = int(d["joints_per_character"].iloc[0])
+    return Claim(claim, paper, f"{_fmt_seq(c, '.2f')} ({joints} joints/subject)", verdict, rule)
+
+
+QUALITY_RANK = {
+    # metric: +1 higher is better, -1 lower is better, 0: closer to 1 is better
+    "contact_kept": 1,
+    "interaction_err_mean": -1,
+    "spine_squash_c0": 0,
+    "spine_bend_deg_c0": -1,
+    "pose_dev_stiff_deg": -1,
+    "floor_penetration_max": -1,
+    "penetration_max": -1,
+}
+
+
+def best_quality(t1: pd.DataFrame) -> Claim:
+    claim = "DB-WS gives the best retargeting quality of the four methods"
+    paper = (
+        "Figure 4 (qualitative): DB-WS keeps the interaction and the spine; others squash or bend"
+    )
+    rule = (
+        "per sequence, the method best on each of "
+        + ", ".join(QUALITY_RANK)
+        + " (ties within 1% shared); reproduced if DB-WS is best on most metrics on every "
+        "sequence, partly if DB-WS has the most wins overall"
+    )
+    d = _ok(t1, scales="2,1")
+    d = d[d["method"].isin(["srp_wos", "srp_ws", "db_wos", "db_ws"])]
+    if d["method"].nunique() < 4:
+        return _none(claim, paper, rule)
+    wins: dict[str, int] = {}
+    per_seq = []
+    for s, g in d.groupby("sequence"):
+        m = g.groupby("method")[list(QUALITY_RANK)].mean()
+        seq_wins = {k: 0 for k in m.index}
+        n_metrics = 0
+        for k, sign in QUALITY_RANK.items():
+            col = m[k].dropna()
+            if col.empty:
+                continue
+            n_metrics += 1
+            score = -np.abs(col - 1) if sign == 0 else sign * col
+            best = score.max()
+            for meth in score.index[score >= best - 0.01 * max(abs(best), 1e-12)]:
+                seq_wins[meth] += 1
+        for k, v in seq_wins.items():
+            wins[k] = wins.get(k, 0) + v
+        per_seq.append((s, seq_wins, n_metrics))
+    text = "; ".join(
+        f"{s}: " + ", ".join(f"{k} {v}/{n}" for k, v in sorted(w.items(), key=lambda x: -x[1]))
+        for s, w, n in per_seq
+    )
+    most = all(w["db_ws"] > n / 2 for _, w, n in per_seq)
+    top = wins["db_ws"] >= max(wins.values())
+    verdict = "reproduced" if most else "partly reproduced" if top else "not reproduced"
+    return Claim(claim, paper, "metrics won: " + text, verdict, rule)
+
+
+def srp_squash(t1: pd.DataFrame) -> Claim:
+    claim = "SRP-WOS squashes the scaled character along the spine; stiffness prevents it"
+    paper = "Figure 4: SRP-WOS squashes the green character's spine, SRP-WS and DB-WS keep it"
+    rule = "reproduced if spine squash of SRP-WOS < 0.95 and of SRP-WS and DB-WS > 0.95"
+    d = _ok(t1, scales="2,1")
+    parts = {
+        m: _per_seq(_ok(d, method=m), "spine_squash_c0") for m in ("srp_wos", "srp_ws", "db_ws")
+    }
+    if not all(parts.values()):
+        return _none(claim, paper, rule)
+    ok = all(v < 0.95 for v in parts["srp_wos"].values()) and all(
+        v > 0.95 for m in ("srp_ws", "db_ws") for v in parts[m].values()
+    )
+    measured = "; ".join(f"{m}: {_fmt_seq(v, '.3f')}" for m, v in parts.items())
+    return Claim(claim, paper, measured, "reproduced" if ok else "not reproduced", rule)
+
+
+def scmr_contact(t1: pd.DataFrame) -> Claim:
+    claim = "Retargeting each character alone (SCMR) loses the interaction"
+    paper = "Introduction: single-character retargeting breaks contacts at large scale changes"
+    rule = "reproduced if SCMR's interaction error is at least 3x DB-WS's on every sequence"
+    d = _ok(t1, scales="2,1")
+    a = _per_seq(_ok(d, method="scmr"), "interaction_err_mean")
+    b = _per_seq(_ok(d, method="db_ws"), "interaction_err_mean")
+    r = {s: a[s] / b[s] for s in a if s in b and np.isfinite(a[s]) and np.isfinite(b[s])}
+    if not r:
+        return _none(claim, paper, rule)
+    verdict = "reproduced" if all(v >= 3 for v in r.values()) else "not reproduced"
+    measured = "SCMR / DB-WS interaction error: " + _fmt_seq(r, ".1f")
+    return Claim(claim, paper, measured, verdict, rule)
+
+
+def claims(table1_jobs: pd.DataFrame) -> list[Claim]:
+    """Every claim, evaluated on the jobs of the ``paper_table1`` experiment."""
+    return [
+        f(table1_jobs)
+        for f in (
+            preprocessing,
+            stiffness_speed,
+            best_quality,
+            delaunay_connections,
+            srp_squash,
+            scmr_contact,
+        )
+    ]
+
+
+def summary_markdown(cl: list[Claim], header: list[str], extra: str = "") -> str:
+    lines = [*(f"<!-- {h} -->" for h in header), "", "# Reproducing Naghizadeh & Cosker (2019)", ""]
+    lines += ["| claim | paper | this run | verdict |", "|---|---|---|---|"]
+    for c in cl:
+        lines.append(f"| {c.claim} | {c.paper} | {c.measured} | **{c.verdict}** |")
+    lines += ["", "Verdict rules:", ""]
+    lines += [f"- {c.claim}: {c.rule}." for c in cl]
+    lines += ["", extra, "", "Made by:", ""] + [f"- {h}" for h in header]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,79 @@
+"""``mcmr reproduce``: run the paper's experiments and write every table, figure and the claims
+summary into one results directory (default ``results/paper``).
+
+Each experiment (``conf/experiment/<name>.yaml``) runs as a resumable in-process sweep into
+``WORK_DIR/<name>`` (job outputs, not committed); its report goes to ``OUT_DIR/<name>/``; the
+claims summary to ``OUT_DIR/summary.md``.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from mcmr.pipeline import atomic_write_text, write_json
+from mcmr.provenance import header_lines, provenance
+from mcmr.report.build import load_jobs, write_report
+from mcmr.report.summary import claims, summary_markdown
+from mcmr.report.tables import table_1a, table_1b, table_1c, to_markdown
+from mcmr.sweep import run_sweep
+
+EXPERIMENTS = ("paper_table1", "scale_sweep", "neighbor_sweep", "frames_sweep")
+
+
+def reproduce(
+    out_dir: str | Path = "results/paper",
+    work_dir: str | Path = "outputs/reproduce",
+    extra_overrides: list[str] | tuple[str, ...] = (),
+    experiments: list[str] | tuple[str, ...] = EXPERIMENTS,
+    fresh: bool = False,
+    command: str | None = None,
+) -> dict:
+    """Run ``experiments`` (with ``extra_overrides`` appended to each) and write the results.
+
+    With ``fresh=False`` jobs already complete in ``work_dir`` are not run again.
+    Returns per-experiment job counts and the claims.
+    """
+    out, work = Path(out_dir), Path(work_dir)
+    t0 = time.perf_counter()
+    done = {}
+    for exp in experiments:
+        s = run_sweep([f"experiment={exp}", *extra_overrides], work / exp, not fresh, exp)
+        done[exp] = s
+    elapsed_runs = time.perf_counter() - t0
+    reports = {}
+    for exp in experiments:
+        reports[exp] = write_report([work / exp], out / exp, command)
+    prov = provenance(command)
+    header = header_lines(prov)
+    sections = []
+    cl = []
+    if "paper_table1" in experiments:
+        t1 = load_jobs([work / "paper_table1"])
+        cl = claims(t1)
+        for title, make in (
+            ("Table 1a: pre-processing", table_1a),
+            ("Table 1b: retargeting time", table_1b),
+            ("Table 1c: total time", table_1c),
+        ):
+            sections.append(f"## {title}\n\n{to_markdown(make(t1))}")
+    elapsed = time.perf_counter() - t0
+    jobs = "\n".join(
+        f"- [{e}]({e}/report.md): "
+        + ", ".join(f"{v} {k}" for k, v in reports[e]["jobs"].items())
+        + f"; this invocation ran {done[e].ok + done[e].failed}, skipped {done[e].skipped}"
+        for e in experiments
+    )
+    extra = (
+        "## Experiments\n\n"
+        + jobs
+        + f"\n\nWall time of this invocation: {elapsed_runs:.0f} s running jobs, {elapsed:.0f} s "
+        "in all (jobs already complete are skipped; `--fresh` re-runs everything).\n\n"
+        + "\n".join(sections)
+    )
+    atomic_write_text(out / "summary.md", summary_markdown(cl, header, extra))
+    write_json(
+        out / "provenance.json",
+        {**prov, "elapsed_s": round(elapsed, 1), "experiments": list(experiments)},
+    )
+    return {"jobs": {e: reports[e]["jobs"] for e in experiments}, "claims": cl, "elapsed": elapsed}
