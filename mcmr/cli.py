@@ -5,6 +5,10 @@ mcmr report SWEEP_DIR... [--out DIR]
                                   tables (CSV, Markdown, HTML) and figures of finished sweeps
 mcmr reproduce [--out DIR] [--work DIR] [--fresh] [OVERRIDES...]
                                   run the paper's experiments, write results/paper/
+mcmr export RUN_DIR [--out DIR] [--unit M]
+                                  the result as BVH (one file per character) and CSV
+mcmr animate RUN_DIR... [--out FILE] [--step K]
+                                  source and result(s) side by side: GIF (and MP4 with ffmpeg)
 mcmr data fetch [--from DIR] ...  fill the data directory with the motion files
 mcmr data list                    show the data files and whether they are present
 """
@@ -89,7 +93,9 @@ def _run_hydra(args: list[str]) -> int:
         )
 
     from mcmr.hydra_callbacks import SweepOutcome
+    from mcmr.sweep import check_overrides
 
+    check_overrides(args)  # our own error for an unknown method, sequence, ... (no output made)
     SweepOutcome.last = None
     saved = sys.argv
     sys.argv = ["mcmr run", *args]
@@ -173,6 +179,38 @@ def _reproduce(args: list[str]) -> int:
     return 0
 
 
+def _export(args: list[str]) -> int:
+    from mcmr.export_run import export_run
+
+    p = argparse.ArgumentParser(prog="mcmr export", description="Export a job's result.")
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--out", type=Path, help="output directory (default: RUN_DIR/export)")
+    p.add_argument("--unit", type=float, default=0.01, help="metres per BVH unit (0.01: cm)")
+    p.add_argument("--data-dir", help="where the source files are now (default: as in the job)")
+    ns = p.parse_args(args)
+    for f in export_run(ns.run_dir, ns.out, ns.unit, ns.data_dir):
+        print(f)
+    return 0
+
+
+def _animate(args: list[str]) -> int:
+    from mcmr.animate import animate
+
+    p = argparse.ArgumentParser(prog="mcmr animate", description="Render runs as GIF/MP4.")
+    p.add_argument("run_dirs", nargs="+", type=Path, help="job directories of one sequence")
+    p.add_argument("--out", type=Path, help="output file stem (default: RUN_DIR/animation)")
+    p.add_argument("--step", type=int, default=1, help="draw every K-th frame")
+    p.add_argument("--fps", type=float, help="playback rate (default: the motion's / step)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--mp4", action="store_true", default=None, help="require MP4 as well")
+    g.add_argument("--no-mp4", dest="mp4", action="store_false", help="GIF only")
+    ns = p.parse_args(args)
+    out = ns.out or ns.run_dirs[0] / "animation"
+    for f in animate(ns.run_dirs, out, ns.step, ns.fps, ns.mp4):
+        print(f)
+    return 0
+
+
 USAGE = __doc__ or ""
 
 
@@ -191,6 +229,10 @@ def main(argv: list[str] | None = None) -> int:
             return _report(rest)
         if cmd == "reproduce":
             return _reproduce(rest)
+        if cmd == "export":
+            return _export(rest)
+        if cmd == "animate":
+            return _animate(rest)
     except McmrError as e:
         print(f"mcmr {cmd}: error: {e}", file=sys.stderr)
         return 1

@@ -50,6 +50,26 @@ def select_joints(
     Returns:
         The reduced skeleton (offsets recomputed from the rest pose) and (n_frames, J, 3) positions.
     """
+    idx, kept_parent, new_parents, new_offsets = selection_indices(
+        names, parents, offsets, is_end_site, selection
+    )
+    skel = Skeleton(tuple(names[j] for j in idx), new_parents, new_offsets.reshape(-1, 3))
+    return skel, np.ascontiguousarray(positions[:, idx])
+
+
+def selection_indices(
+    names: Sequence[str],
+    parents: np.ndarray,
+    offsets: np.ndarray,
+    is_end_site: np.ndarray,
+    selection: JointSelection,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Which joints of the full skeleton ``selection`` keeps.
+
+    Returns:
+        idx (J,): full-skeleton index of every kept joint; kept_parent (J_full,): nearest kept
+        ancestor of every full joint (-1: none); the kept skeleton's parents and rest offsets.
+    """
     names = list(names)
     J = len(names)
     known = set(names)
@@ -95,5 +115,4 @@ def select_joints(
     new_offsets = np.array(
         [rest[j] - rest[kept_parent[j]] if kept_parent[j] >= 0 else rest[j] for j in idx]
     )
-    skel = Skeleton(tuple(names[j] for j in idx), new_parents, new_offsets.reshape(-1, 3))
-    return skel, np.ascontiguousarray(positions[:, idx])
+    return idx, kept_parent, new_parents, new_offsets

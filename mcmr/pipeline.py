@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig
 from mcmr.io.data import locate
@@ -31,21 +32,31 @@ METRICS_JSON = "metrics.json"
 STATUS_JSON = "status.json"
 
 
-def load_scene(seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None) -> Scene:
-    """Read every character file of ``seq`` (relative to the data directory) into a scene."""
-    opts = LoadOptions(
+RUN_CONFIG = "run_config.yaml"
+
+
+def load_options(seq: SequenceConfig) -> LoadOptions:
+    return LoadOptions(
         unit=seq.unit,
         drop_first_frame=seq.drop_first_frame,
         start=seq.start,
         stop=seq.stop,
         fps=seq.fps,
     )
-    sel = JointSelection(
+
+
+def joint_selection(skel: SkeletonConfig) -> JointSelection:
+    return JointSelection(
         drop=tuple(skel.drop),
         end_sites=tuple(skel.end_sites),
         merge_coincident=skel.merge_coincident,
         source=f"skeleton config {skel.name!r}",
     )
+
+
+def load_scene(seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None) -> Scene:
+    """Read every character file of ``seq`` (relative to the data directory) into a scene."""
+    opts, sel = load_options(seq), joint_selection(skel)
     chars = [
         Character(c.name, load_bvh_motion(locate(c.file, data_dir), opts, sel))
         for c in seq.characters
@@ -140,9 +151,14 @@ def job_metrics(
     return out
 
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
 def _atomic_write(path: Path, write) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
     os.close(fd)
+    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual permissions
     try:
         write(tmp)
         os.replace(tmp, path)
@@ -221,6 +237,8 @@ def run_to_dir(
     """Load (unless ``scene`` is given), retarget and write one job into ``out_dir``; returns its
     metrics (``extra`` is added to them, e.g. the job's overrides)."""
     out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / RUN_CONFIG, OmegaConf.to_yaml(OmegaConf.structured(run)))
     if scene is None:
         scene = load_scene(run.sequence, run.skeleton, run.data_dir)
     result, lengths = solve_timed(run, scene)

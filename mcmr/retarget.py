@@ -62,6 +62,8 @@ class SolverConfig:
         tol: relative bone-length tolerance reached at the final step.
         max_iter: linearisations allowed at the final step.
         iters_per_step: linearisations at each intermediate step.
+        backtrack: when a linearisation raises the bone error within a step, shorten the step
+            from the previous iterate (halving, at most 4 times); see docs/method.md.
     """
 
     kind: str = "banded"
@@ -74,6 +76,7 @@ class SolverConfig:
     tol: float = 1e-6
     max_iter: int = 100
     iters_per_step: int = 1
+    backtrack: bool = True
     split_groups: bool = True
     window: int | None = None
     window_overlap: int = 20
@@ -270,11 +273,15 @@ def _space_time(
         c = lap.rhs() + c_fixed + pin.with_target(r_s.ravel()).rhs()
         last = s == cfg.morph_steps
         budget = cfg.max_iter if last else cfg.iters_per_step
+        prev = float("inf")
         for _ in range(budget):
             xf, _ = linear_solver.solve(c, linearise_bones(x, scene.bones, l_s))
-            x = xf.reshape(n, m, 3)
+            xn = xf.reshape(n, m, 3)
             iters += 1
-            err = float(relative_bone_error(x, scene.bones, l_s).max())
+            err = float(relative_bone_error(xn, scene.bones, l_s).max())
+            if cfg.backtrack and err > prev:
+                xn, err = _backtrack(x, xn, err, prev, scene.bones, l_s)
+            x, prev = xn, err
             if not np.isfinite(err) or err > DIVERGENCE_ERR:
                 raise SolverError(
                     f"the outer iteration diverged at morph step {s}/{cfg.morph_steps}, "
@@ -284,6 +291,23 @@ def _space_time(
                 break
         step_errors[s - 1] = err
     return x, iters, err, step_errors, linear_solver.name
+
+
+def _backtrack(x, xn, err, prev, bones, lengths, min_step: float = 1.0 / 16):
+    """Halve the step x -> xn while the bone error is above the previous iterate's.
+
+    The linearised iteration ignores the constraints' curvature and can oscillate (shrinking a
+    character to 0.5x on real data: bone error stuck at 0.07-0.25); a shorter step from the
+    previous iterate restores convergence. Used only when the error grew, so iterations whose
+    error falls are untouched.
+    """
+    a = 1.0
+    xt = xn
+    while err > prev and a > min_step:
+        a /= 2
+        xt = x + a * (xn - x)
+        err = float(relative_bone_error(xt, bones, lengths).max())
+    return xt, err
 
 
 def _solve_scene(scene, meshes, lengths, S, cfg, floor_height):

@@ -32,6 +32,41 @@ def _expand(params: dict, task: list[str]) -> list[list[str]]:
         raise ConfigError(f"sweep overrides {conf}: {e}") from None
 
 
+def check_overrides(overrides: list[str]) -> None:
+    """Reject, with our own error, overrides Hydra would fail on: bad syntax, an unknown config
+    group option (``method=nope``, also inside sweeps), or a composition error."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    from mcmr.cli import conf_dir
+
+    args = [a for a in overrides if not a.startswith("-")]
+    try:
+        parsed = OverridesParser.create().parse_overrides(args)
+    except HydraException as e:
+        raise ConfigError(f"bad override: {str(e).splitlines()[0]}") from None
+    root = conf_dir()
+    for o in parsed:
+        group = root / o.get_key_element().lstrip("+~")
+        if not group.is_dir() or o.is_delete():
+            continue
+        values = list(o.sweep_string_iterator()) if o.is_sweep_override() else [o.value()]
+        options = sorted(p.stem for p in group.glob("*.yaml"))
+        for v in values:
+            if v is not None and not (group / f"{v}.yaml").is_file() and not _plugin(o, v):
+                raise ConfigError(
+                    f"{o.get_key_element()}={v}: no such config; choose one of {options}"
+                )
+    expand_jobs(args)
+
+
+def _plugin(o, value: str) -> bool:
+    """Launcher configs that come with Hydra plugins (joblib, submitit_local, ...)."""
+    return o.get_key_element().startswith("hydra/") and value in {
+        "basic", "joblib", "submitit_local", "submitit_slurm",
+    }  # fmt: skip
+
+
 def expand_jobs(overrides: list[str]) -> tuple[DictConfig, list[list[str]]]:
     """The composed config (with its ``hydra`` node) and every job's overrides, in the order
     ``mcmr run -m`` would run them (the experiment's ``hydra.sweeper.params`` first)."""

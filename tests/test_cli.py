@@ -58,7 +58,13 @@ def test_run_writes_npz_and_metrics(data_dir, tmp_path):
     assert float(z["fps"]) == 60.0
     metrics = json.loads((out / "metrics.json").read_text())
     assert REQUIRED <= metrics.keys()
-    assert all(not isinstance(v, dict | list) for v in metrics.values())
+    assert all(not isinstance(v, dict | list) for k, v in metrics.items() if k != "overrides")
+    assert metrics["overrides"] == [
+        "sequence=high_five",
+        "method=db_ws",
+        "target.scales=[2.0,1.0]",
+        "sequence.stop=60",
+    ]
     assert metrics["n_frames"] == n and metrics["converged"] is True
     assert metrics["bone_err_max"] <= 1e-6
     assert json.loads((out / "status.json").read_text())["status"] == "ok"

@@ -9,6 +9,7 @@ pin_weight: 0.01         # soft pull of every root to its height-scaled source t
 tol: 1.0e-6              # relative bone-length tolerance at the final step
 max_iter: 100            # linearisations allowed at the final step
 iters_per_step: 1        # linearisations at each intermediate morph step
+backtrack: true          # shorten a linearisation step that raised the bone error
 split_groups: true      # solve characters no mesh edge connects as separate problems
 window: null            # frames per temporal window for long sequences (null: full solve)
 window_overlap: 20      # frames shared by consecutive windows (cross-faded)

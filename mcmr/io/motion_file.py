@@ -33,6 +33,60 @@ class LoadOptions:
 
 def motion_from_bvh(data: BvhData, options: LoadOptions, selection: JointSelection) -> Motion:
     """FK, frame range, resampling and joint selection of parsed BVH data."""
+    return _fk(data, options, selection)[0]
+
+
+@dataclass(frozen=True)
+class SourceFrames:
+    """Rotations of the source behind a loaded motion (for exporting with the source's twist).
+
+    Attributes:
+        motion: the motion, as :func:`motion_from_bvh` returns it.
+        joint_frames: (n, m, 3, 3) global rotation of every kept joint.
+        bone_frames: (n, m, 3, 3) global rotation of the frame each kept joint's offset is
+            expressed in (its parent in the file: a merged zero-offset joint or the kept parent);
+            the root's own rotation for the root.
+        offset_parent: (m,) file name of that frame's joint.
+        is_end_site: (m,) kept joints that are end sites in the file.
+        leaf_offsets: (m, 3) rest offset (metres) of the first child in the file of every kept
+            joint (zero if none): the end-site direction of kept leaves.
+    """
+
+    motion: Motion
+    joint_frames: np.ndarray
+    bone_frames: np.ndarray
+    offset_parent: tuple[str, ...]
+    is_end_site: np.ndarray
+    leaf_offsets: np.ndarray
+
+
+def source_frames(data: BvhData, options: LoadOptions, selection: JointSelection) -> SourceFrames:
+    """The motion of ``data`` and the source rotations of its kept joints."""
+    from mcmr.joints import selection_indices
+
+    motion, glob = _fk(data, options, selection)
+    idx, _, _, _ = selection_indices(
+        data.names, data.parents, data.offsets * options.unit, data.is_end_site, selection
+    )
+    orig_parent = np.where(data.parents[idx] >= 0, data.parents[idx], idx)
+    leaf = np.zeros((len(idx), 3))
+    for k, j in enumerate(idx):
+        kids = np.flatnonzero(data.parents == j)
+        if len(kids):
+            leaf[k] = data.offsets[kids[0]] * options.unit
+    return SourceFrames(
+        motion=motion,
+        joint_frames=glob[:, idx],
+        bone_frames=glob[:, orig_parent],
+        offset_parent=tuple(data.names[p] for p in orig_parent),
+        is_end_site=np.asarray(data.is_end_site)[idx],
+        leaf_offsets=leaf,
+    )
+
+
+def _fk(
+    data: BvhData, options: LoadOptions, selection: JointSelection
+) -> tuple[Motion, np.ndarray]:
     where = data.path
     if options.unit <= 0:
         raise ConfigError(f"{where}: unit must be positive, got {options.unit}")
@@ -53,7 +107,7 @@ def motion_from_bvh(data: BvhData, options: LoadOptions, selection: JointSelecti
         if not np.isclose(options.fps, fps, rtol=1e-6):
             rot, trans = resample_transforms(rot, trans, fps, options.fps)
         fps = float(options.fps)
-    positions, _ = forward_kinematics(data.parents, rot, trans)
+    positions, glob = forward_kinematics(data.parents, rot, trans)
     skel, pos = select_joints(
         data.names,
         data.parents,
@@ -62,7 +116,7 @@ def motion_from_bvh(data: BvhData, options: LoadOptions, selection: JointSelecti
         positions,
         selection,
     )
-    return Motion(skeleton=skel, positions=pos, fps=fps)
+    return Motion(skeleton=skel, positions=pos, fps=fps), glob
 
 
 def load_bvh_motion(
