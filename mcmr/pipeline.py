@@ -17,6 +17,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig
+from mcmr.errors import ValidationError
 from mcmr.io.data import locate
 from mcmr.io.motion_file import LoadOptions, load_bvh_motion
 from mcmr.joints import JointSelection
@@ -61,7 +62,11 @@ def load_scene(seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None) 
         Character(c.name, load_bvh_motion(locate(c.file, data_dir), opts, sel))
         for c in seq.characters
     ]
-    scene = make_scene(chars)
+    try:
+        scene = make_scene(chars)
+    except ValidationError as e:
+        files = ", ".join(c.file for c in seq.characters)
+        raise ValidationError(f"sequence {seq.name!r} ({files}): {e}") from None
     return scene if seq.loop_to is None else loop_with_reverse(scene, seq.loop_to)
 
 

@@ -1,0 +1,192 @@
+"""BVH and CSV export, and animations, of real jobs."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from helpers import mcmr
+from scipy.spatial.transform import Rotation
+
+from mcmr.export_run import character_sources, export_run, load_run
+from mcmr.io.bvh import forward_kinematics, local_transforms, read_bvh
+from mcmr.io.export import export_nodes, min_rotation
+
+
+def _job(data_dir, out, *overrides):
+    r = mcmr("run", *overrides, f"hydra.run.dir={out}", env={"MCMR_DATA_DIR": str(data_dir)})
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def giant(data_dir, tmp_path_factory):
+    """high_five, DB-WS, A at 2.0x (all 116 frames), exported through the command."""
+    out = _job(data_dir, tmp_path_factory.mktemp("giant") / "job", "method=db_ws",
+               "target.scales=[2.0,1.0]")  # fmt: skip
+    r = mcmr("export", str(out))
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _kept(z, c):
+    return [str(n) for n in z["joint_names"][z["character"] == c]], z["positions"][
+        :, z["character"] == c
+    ]
+
+
+@pytest.mark.parametrize("c, name", [(0, "A"), (1, "B")])
+def test_bvh_read_back_by_our_reader_gives_solver_positions(giant, c, name):
+    z = np.load(giant / "retargeted.npz")
+    d = read_bvh(giant / "export" / f"{name}.bvh")
+    assert d.n_frames == 116 and d.fps == pytest.approx(60.0)
+    rot, tr = local_transforms(d, 0.01)  # written in centimetres
+    pos, _ = forward_kinematics(d.parents, rot, tr)
+    names, want = _kept(z, c)
+    idx = [list(d.names).index(n) for n in names]
+    assert np.abs(pos[:, idx] - want).max() <= 1e-6
+
+
+@pytest.mark.parametrize("c, name", [(0, "A"), (1, "B")])
+def test_bvh_read_back_by_pybvh_gives_solver_positions(giant, c, name):
+    pybvh = pytest.importorskip("pybvh")
+    b = pybvh.read_bvh_file(giant / "export" / f"{name}.bvh")
+    nodes = [n.name for n in b.nodes]
+    z = np.load(giant / "retargeted.npz")
+    names, want = _kept(z, c)
+    idx = [nodes.index("EndSite" + n[:-4] if n.endswith("_End") else n) for n in names]
+    assert np.abs(b.node_positions()[:, idx] * 0.01 - want).max() <= 1e-6
+
+
+def test_bvh_hierarchy_keeps_cmu_branch_joints_and_scales_bones(giant):
+    d = read_bvh(giant / "export" / "A.bvh")
+    names = list(d.names)
+    for j in ("LHipJoint", "RHipJoint", "LowerBack", "LeftShoulder", "RightShoulder"):
+        assert j in names  # the file's own zero-offset joints carry the branch rotations
+    src = read_bvh(giant / "export" / "B.bvh")
+    leg = names.index("LeftLeg")
+    a_len = np.linalg.norm(d.offsets[leg])
+    b_len = np.linalg.norm(src.offsets[list(src.names).index("LeftLeg")])
+    assert a_len / b_len == pytest.approx(2.0 * _thigh_ratio(giant), rel=1e-6)
+
+
+def _thigh_ratio(job):
+    run, z = load_run(job)
+    srcs = character_sources(run, z)
+    la = np.linalg.norm(srcs[0].motion.skeleton.offsets[srcs[0].motion.skeleton.index("LeftLeg")])
+    lb = np.linalg.norm(srcs[1].motion.skeleton.offsets[srcs[1].motion.skeleton.index("LeftLeg")])
+    return la / lb
+
+
+def test_csv_export(giant):
+    df = pd.read_csv(giant / "export" / "positions.csv")
+    z = np.load(giant / "retargeted.npz")
+    n, m, _ = z["positions"].shape
+    assert list(df.columns) == ["frame", "time_s", "character", "joint", "x", "y", "z"]
+    assert len(df) == n * m and set(df.character) == {"A", "B"}
+    row = df[(df.frame == 10) & (df.character == "A") & (df.joint == "RightHand")]
+    j = [i for i, nm in enumerate(z["joint_names"]) if nm == "RightHand"][0]
+    assert row[["x", "y", "z"]].to_numpy()[0] == pytest.approx(z["positions"][10, j], abs=1e-8)
+    assert row["time_s"].item() == pytest.approx(10 / 60)
+
+
+def test_unchanged_motion_exports_the_source_rotations(data_dir, tmp_path):
+    """Identity retarget: the exported rotations are the source's (its twist is kept)."""
+    out = _job(data_dir, tmp_path / "id", "method=srp_wos", "solver=reference",
+               "solver.acceleration=relative", "sequence.stop=40")  # fmt: skip
+    run, z = load_run(out)
+    src = character_sources(run, z)[0]
+    pos = z["positions"][:, z["character"] == 0]
+    assert np.abs(pos - src.motion.positions).max() <= 1e-6
+    nodes = export_nodes(pos, src)
+    for j, name in enumerate(src.motion.skeleton.names):
+        nd = next(n for n in nodes if n.name == name)
+        if nd.glob is None:  # end site
+            continue
+        kids = np.flatnonzero(src.motion.skeleton.parents == j)
+        if len(kids) != 1:
+            continue
+        rel = Rotation.from_matrix(np.swapaxes(src.bone_frames[:, kids[0]], 1, 2) @ nd.glob)
+        assert rel.magnitude().max() < 1e-5, name  # same rotation, twist included
+
+
+def test_min_rotation_maps_directions_and_handles_opposites():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(50, 3))
+    b = rng.normal(size=(50, 3))
+    b[0] = -a[0]
+    R = min_rotation(a, b)
+    got = np.einsum("nij,nj->ni", R, a / np.linalg.norm(a, axis=1, keepdims=True))
+    assert got == pytest.approx(b / np.linalg.norm(b, axis=1, keepdims=True), abs=1e-12)
+    axis = Rotation.from_matrix(R[1:]).as_rotvec()
+    assert np.abs(np.einsum("ni,ni->n", axis, a[1:])).max() < 1e-9  # no twist added
+
+
+def test_export_of_a_non_job_directory_fails_cleanly(tmp_path):
+    r = mcmr("export", str(tmp_path))
+    assert r.returncode == 1 and "not a finished job directory" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_export_rejects_changed_source(giant, data_dir, tmp_path):
+    import shutil
+
+    d = tmp_path / "data" / "cmu_cgspeed_mb2010"
+    d.mkdir(parents=True)
+    for f in ("20_11.bvh", "21_11.bvh"):
+        shutil.copy(data_dir / "cmu_cgspeed_mb2010" / f, d / f)
+    text = (d / "20_11.bvh").read_text().replace("OFFSET", "OFFSET ", 1)
+    lines = text.splitlines()
+    k = lines.index("MOTION") + 4
+    lines[k] = " ".join(str(float(v) + 5.0) for v in lines[k].split())
+    (d / "20_11.bvh").write_text("\n".join(lines) + "\n")
+    with pytest.raises(Exception, match="no longer gives the job's source motion"):
+        export_run(giant, tmp_path / "x", data_dir=str(tmp_path / "data"))
+
+
+def _extent(img, rgb, tol=40):
+    """Vertical pixel extent of the pixels close to colour ``rgb``."""
+    a = np.asarray(img.convert("RGB")).astype(int)
+    rows = np.flatnonzero((np.abs(a - rgb).sum(axis=2) < tol).any(axis=1))
+    return rows.max() - rows.min() if len(rows) else 0
+
+
+def test_animate_one_run_gif_and_mp4(giant, tmp_path):
+    from PIL import Image
+
+    r = mcmr("animate", str(giant), "--out", str(tmp_path / "anim"), "--step", "4")
+    assert r.returncode == 0, r.stderr
+    gif = Image.open(tmp_path / "anim.gif")
+    assert gif.n_frames == 29  # ceil(116 / 4)
+    assert gif.size[0] > gif.size[1]  # source | result side by side
+    gif.seek(0)
+    w = gif.size[0]
+    frame = gif.convert("RGB")
+    src, res = (
+        frame.crop((0, 0, w // 2, gif.size[1] - 30)),
+        frame.crop((w // 2, 0, w, gif.size[1] - 30)),
+    )
+    green, blue = (44, 160, 44), (31, 119, 180)
+    assert 0.8 < _extent(src, green) / _extent(src, blue) < 1.25  # same size in the source
+    assert (
+        _extent(res, green) / _extent(res, blue) > 1.35
+    )  # A drawn visibly bigger (2.0x, knees bent)
+    mp4 = tmp_path / "anim.mp4"
+    assert mp4.is_file() and mp4.stat().st_size > 1000  # imageio-ffmpeg is a test dependency
+
+
+def test_animate_grid_of_runs(giant, data_dir, tmp_path):
+    from PIL import Image
+
+    other = _job(data_dir, tmp_path / "scmr", "method=scmr", "target.scales=[2.0,1.0]")
+    r = mcmr("animate", str(giant), str(other), "--out", str(tmp_path / "g"), "--step", "20",
+             "--no-mp4")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert Image.open(tmp_path / "g.gif").n_frames == 6
+    assert not (tmp_path / "g.mp4").exists()
+
+
+def test_animate_rejects_runs_of_different_sequences(giant, data_dir, tmp_path):
+    other = _job(data_dir, tmp_path / "hs", "sequence=handshake", "method=scmr",
+                 "sequence.stop=40")  # fmt: skip
+    r = mcmr("animate", str(giant), str(other), "--out", str(tmp_path / "bad"))
+    assert r.returncode == 1 and "not the same sequence" in r.stderr
+    assert not (tmp_path / "bad.gif").exists()
