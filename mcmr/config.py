@@ -41,8 +41,14 @@ class SequenceConfig:
     fps: float | None = None
     contact: list[str] | None = None
     loop_to: int | None = None
+    interaction_threshold: float | None = None
+    contact_threshold: float | None = None
 
     def validate(self) -> None:
+        for key in ("interaction_threshold", "contact_threshold"):
+            v = getattr(self, key)
+            if v is not None and not v > 0:
+                raise ConfigError(f"sequence.{key} must be null or > 0 metres, got {v}")
         if self.loop_to is not None and self.loop_to < 2:
             raise ConfigError(f"sequence.loop_to must be null or >= 2 frames, got {self.loop_to}")
         if len(self.characters) < 1:

@@ -6,6 +6,7 @@ name, then rename) and ``metrics.json`` last, so a directory with ``metrics.json
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import tempfile
@@ -120,7 +121,16 @@ def quality_metrics(run: RunConfig, scene: Scene, result: RetargetResult, length
     """The quality metrics of ``result`` (positions only; see :mod:`mcmr.metrics`)."""
     sk = Skeletons(scene.joint_names, scene.parents, scene.character)
     spec = run.metrics.to_spec(run.skeleton)
-    return compute_metrics(result.positions, scene.positions, scene.fps, sk, lengths, spec)
+    seq = run.sequence  # a trial's own thresholds, where its capture needs them
+    spec = dataclasses.replace(
+        spec,
+        interaction_threshold=seq.interaction_threshold or spec.interaction_threshold,
+        contact_threshold=seq.contact_threshold or spec.contact_threshold,
+    )
+    q = compute_metrics(result.positions, scene.positions, scene.fps, sk, lengths, spec)
+    q["interaction_threshold"] = spec.interaction_threshold
+    q["contact_threshold"] = spec.contact_threshold
+    return q
 
 
 def job_metrics(

@@ -13,3 +13,8 @@ start: 0
 stop: null
 fps: 60
 contact: [RightHand, RightHand]
+# The CMU capture has no fingers: at the handshake the wrists are 0.38 m apart at their closest
+# (finger end sites 0.23 m; shared/data/mocap/SOURCES.md), so the default 0.3 m / 0.2 m
+# thresholds would find no interaction. This trial's own thresholds (metres):
+interaction_threshold: 0.45
+contact_threshold: 0.45

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from mcmr.paper import TABLE1
+
 
 @dataclass
 class Claim:
@@ -38,13 +40,18 @@ def _fmt_seq(values: dict[str, float], fmt: str) -> str:
     return ", ".join(f"{s} {format(v, fmt)}" for s, v in values.items())
 
 
+def _paper_ratio(num: str, den: str) -> str:
+    r = TABLE1[num] / TABLE1[den]
+    return ", ".join(f"{r[k]:.2f} ({k})" for k in ("high-five", "handshake"))
+
+
 def _none(claim: str, paper: str, rule: str) -> Claim:
     return Claim(claim, paper, "no jobs for this claim", "not measured", rule)
 
 
 def preprocessing(t1: pd.DataFrame) -> Claim:
     claim = "Pre-processing is a little slower with the distance-based mesh than with Delaunay"
-    paper = "DB / Delaunay pre-processing time: 1.71 (high-five), 1.70 (handshake)"
+    paper = "DB / Delaunay pre-processing time: " + _paper_ratio("db_pre", "delaunay_pre")
     rule = "reproduced if DB / Delaunay > 1 on every sequence"
     d = _ok(t1, scales="2,1")
     if d.empty or not {"delaunay", "knn"} <= set(d["mesh"]):
@@ -61,7 +68,7 @@ def preprocessing(t1: pd.DataFrame) -> Claim:
 
 def stiffness_speed(t1: pd.DataFrame) -> Claim:
     claim = "Stiffness cuts the retargeting time"
-    paper = "DB-WOS / DB-WS retargeting time: 26.5 (high-five), 22.4 (handshake)"
+    paper = "DB-WOS / DB-WS retargeting time: " + _paper_ratio("retarget_wos", "retarget_ws")
     rule = "reproduced if DB-WOS / DB-WS >= 2 on every sequence, partly if > 1.1"
     d = _ok(t1, scales="2,1")
     wos, ws = _ok(d, method="db_wos"), _ok(d, method="db_ws")
@@ -84,7 +91,12 @@ def stiffness_speed(t1: pd.DataFrame) -> Claim:
 
 def delaunay_connections(t1: pd.DataFrame) -> Claim:
     claim = "Delaunay tetrahedralisation gives about 12 connections per joint"
-    paper = "12.06 (high-five), 12.28 (handshake), 11.4-12.3 over all five, 25-34 joints/subject"
+    c = TABLE1["delaunay_connections"]
+    paper = (
+        f"{c['high-five']:.2f} (high-five), {c['handshake']:.2f} (handshake), "
+        f"{c.min():.2f}-{c.max():.2f} over all five; "
+        f"{TABLE1['joints'].min()}-{TABLE1['joints'].max()} joints/subject"
+    )
     rule = "reproduced if within 10% of 12, partly if within 25%"
     d = _ok(t1, mesh="delaunay")
     if d.empty:
