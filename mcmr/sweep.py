@@ -100,6 +100,16 @@ def expected_jobs(sweep_dir: Path) -> list[list[str]] | None:
     return _expand(params, task)
 
 
+def _compose_job(compose, overrides: list[str]) -> DictConfig:
+    from hydra.errors import HydraException
+
+    try:
+        return compose("config", overrides=overrides)
+    except HydraException as e:
+        msg = "; ".join(str(e).splitlines()[:2])
+        raise ConfigError(f"overrides {overrides}: {msg}") from None
+
+
 def _params(cfg: DictConfig) -> dict:
     node = OmegaConf.select(cfg, "hydra.sweeper.params", default=None)
     return OmegaConf.to_container(node, resolve=False) if node is not None else {}
@@ -146,7 +156,7 @@ def run_sweep(
         for i, job_overrides in enumerate(jobs):
             run, err, scene = None, None, None
             try:
-                run = parse_run_config(compose("config", overrides=job_overrides))
+                run = parse_run_config(_compose_job(compose, job_overrides))
                 key = repr((run.sequence, run.skeleton, run.data_dir))
                 if key not in scenes and not (resume and is_complete(out / str(i), job_overrides)):
                     scenes[key] = load_scene(run.sequence, run.skeleton, run.data_dir)

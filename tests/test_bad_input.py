@@ -61,20 +61,17 @@ def _short_frame(lines):
     return lines
 
 
-def _non_numeric(lines):
-    k = _motion_start(lines) + 3 + 2
-    toks = lines[k].split()
-    toks[7] = "abc"
-    lines[k] = " ".join(toks)
-    return lines
+def _token(word):
+    """Replace one value of frame 2 with ``word``."""
 
+    def mutate(lines):
+        k = _motion_start(lines) + 3 + 2
+        toks = lines[k].split()
+        toks[7] = word
+        lines[k] = " ".join(toks)
+        return lines
 
-def _nan(lines):
-    k = _motion_start(lines) + 3 + 2
-    toks = lines[k].split()
-    toks[4] = "nan"
-    lines[k] = " ".join(toks)
-    return lines
+    return mutate
 
 
 def _no_motion(lines):
@@ -102,8 +99,8 @@ def _other_rate(lines):
     [
         (_bad_channels, [r"20_11\.bvh:\d+:", "channel"]),
         (_short_frame, [r"20_11\.bvh:\d+:", "frame 5 has 95 values"]),
-        (_non_numeric, [r"20_11\.bvh:\d+:", "non-numeric"]),
-        (_nan, [r"20_11\.bvh:\d+:", "non-finite"]),
+        (_token("abc"), [r"20_11\.bvh:\d+:", "non-numeric"]),
+        (_token("nan"), [r"20_11\.bvh:\d+:", "non-finite"]),
         (_no_motion, [r"20_11\.bvh", "MOTION"]),
         (_truncated, [r"20_11\.bvh", "end of file"]),
     ],

@@ -1,5 +1,6 @@
 """Every config composes (Compose API) and validates; experiment sweeps expand as intended."""
 
+import json
 from pathlib import Path
 
 import pytest
@@ -61,6 +62,16 @@ def test_experiment_sweeps_expand(experiment, n_jobs):
     assert all(f"experiment={experiment}" in j for j in jobs)
 
 
+@pytest.mark.parametrize("experiment", _options("experiment"))
+def test_every_job_of_every_experiment_composes_and_validates(experiment):
+    _, jobs = expand_jobs([f"experiment={experiment}"])
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        runs = [parse_run_config(compose("config", overrides=j)) for j in jobs]
+    assert all(r.experiment_name == experiment for r in runs)
+    if experiment == "frames_sweep":
+        assert sorted({r.sequence.loop_to for r in runs}) == [250, 500, 1000, 2000]
+
+
 def test_scale_sweep_covers_the_issue_scales_and_scmr():
     _, jobs = expand_jobs(["experiment=scale_sweep"])
     scales = {o.split("=", 1)[1] for j in jobs for o in j if o.startswith("target.scales=")}
@@ -96,3 +107,13 @@ def test_paper_table1_repeats_three_times_at_2x():
 def test_unknown_experiment_is_a_config_error():
     with pytest.raises(ConfigError, match="nonexistent"):
         expand_jobs(["experiment=nonexistent"])
+
+
+def test_sweep_records_jobs_that_do_not_compose_and_goes_on(tmp_path):
+    from mcmr.sweep import run_sweep
+
+    s = run_sweep(["method=scmr", "solver.no_such_key=1,2"], tmp_path / "s", resume=False)
+    assert (s.ok, s.failed) == (0, 2)
+    for i in (0, 1):
+        st = json.loads((tmp_path / "s" / str(i) / "status.json").read_text())
+        assert st["status"] == "failed" and "solver.no_such_key" in st["error"]

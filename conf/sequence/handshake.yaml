@@ -18,3 +18,4 @@ contact: [RightHand, RightHand]
 # thresholds would find no interaction. This trial's own thresholds (metres):
 interaction_threshold: 0.45
 contact_threshold: 0.45
+loop_to: null         # frames: play the trial forward and backward to this length (scaling studies)

@@ -13,3 +13,6 @@ start: 0              # file frames [start, stop) after dropping row 0
 stop: null
 fps: 60
 contact: [RightHand, RightHand]  # joints of A and B that touch (the high-five)
+loop_to: null         # frames: play the trial forward and backward to this length (scaling studies)
+interaction_threshold: null  # metres; null: the metrics group's (this trial needs no other)
+contact_threshold: null

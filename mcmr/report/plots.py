@@ -153,11 +153,8 @@ def _legend(ax, size: int) -> None:
         ax.legend(fontsize=size)
 
 
-def quality_vs_scale(df: pd.DataFrame, path: Path, footer: str, metrics: dict[str, str]) -> bool:
-    ok = df[df["status"] == "ok"].copy()
-    if ok.empty:
-        return False
-    ok["scale"] = ok["scales"].map(first_scale)
+def _metric_grid(ok, x: str, xlabel: str, path: Path, footer: str, metrics: dict[str, str]):
+    """Rows: sequences; columns: metrics; one line per method against ``x``."""
     ok = ok.sort_values("method", key=lambda s: s.map(METHOD_ORDER.index))
     seqs = list(dict.fromkeys(ok["sequence"]))
     keys = [k for k in metrics if k in ok]
@@ -166,14 +163,22 @@ def quality_vs_scale(df: pd.DataFrame, path: Path, footer: str, metrics: dict[st
     for r, seq in enumerate(seqs):
         for c, k in enumerate(keys):
             ax = axes[r, c]
-            _lines(ax, ok[ok["sequence"] == seq].dropna(subset=[k]), "scale", k)
+            _lines(ax, ok[ok["sequence"] == seq].dropna(subset=[k]), x, k)
             ax.set_title(f"{seq}: {metrics[k]}", fontsize=8)
-            ax.set_xlabel("scale of character A", fontsize=7)
+            ax.set_xlabel(xlabel, fontsize=7)
             ax.tick_params(labelsize=7)
     _legend(axes[0, 0], 6)
     fig.tight_layout(rect=(0, 0.02, 1, 1))
     _save(fig, path, footer)
     return True
+
+
+def quality_vs_scale(df: pd.DataFrame, path: Path, footer: str, metrics: dict[str, str]) -> bool:
+    ok = df[df["status"] == "ok"].copy()
+    if ok.empty:
+        return False
+    ok["scale"] = ok["scales"].map(first_scale)
+    return _metric_grid(ok, "scale", "scale of character A", path, footer, metrics)
 
 
 def time_vs_frames(df: pd.DataFrame, path: Path, footer: str) -> bool:
@@ -202,18 +207,4 @@ def vs_neighbors(df: pd.DataFrame, path: Path, footer: str, metrics: dict[str, s
     ok = df[(df["status"] == "ok") & (df["mesh"] == "knn")]
     if ok.empty:
         return False
-    seqs = list(dict.fromkeys(ok["sequence"]))
-    keys = [k for k in metrics if k in ok]
-    fig, axes = plt.subplots(len(seqs), len(keys), figsize=(2.9 * len(keys), 2.5 * len(seqs)))
-    axes = np.atleast_2d(axes)
-    for r, seq in enumerate(seqs):
-        for c, k in enumerate(keys):
-            ax = axes[r, c]
-            _lines(ax, ok[ok["sequence"] == seq].dropna(subset=[k]), "n_neighbors", k)
-            ax.set_title(f"{seq}: {metrics[k]}", fontsize=8)
-            ax.set_xlabel("N (neighbours per joint)", fontsize=7)
-            ax.tick_params(labelsize=7)
-    _legend(axes[0, 0], 6)
-    fig.tight_layout(rect=(0, 0.02, 1, 1))
-    _save(fig, path, footer)
-    return True
+    return _metric_grid(ok, "n_neighbors", "N (neighbours per joint)", path, footer, metrics)
