@@ -63,10 +63,16 @@ def test_experiment_sweeps_expand(experiment, n_jobs):
 
 
 @pytest.mark.parametrize("experiment", _options("experiment"))
-def test_every_job_of_every_experiment_composes_and_validates(experiment):
+def test_jobs_of_every_experiment_compose_and_validate(experiment):
+    """Every value of every swept key composes (each value once; Hydra's compose is slow)."""
     _, jobs = expand_jobs([f"experiment={experiment}"])
+    picked, seen = [], set()
+    for j in jobs:
+        if not set(j) <= seen:
+            picked.append(j)
+            seen |= set(j)
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        runs = [parse_run_config(compose("config", overrides=j)) for j in jobs]
+        runs = [parse_run_config(compose("config", overrides=j)) for j in picked]
     assert all(r.experiment_name == experiment for r in runs)
     if experiment == "frames_sweep":
         assert sorted({r.sequence.loop_to for r in runs}) == [250, 500, 1000, 2000]
