@@ -99,7 +99,7 @@ def test_collect_counts_every_status(sweep):
 
 
 def test_table_1a_averages_and_paper_columns(sweep):
-    t = table_1a(collect(sweep)).loc[("high_five", "2,1")]
+    t = table_1a(collect(sweep)).loc[("high_five", "2,1", 100)]
     assert t["Delaunay connections"] == pytest.approx(10.5)
     assert t["Delaunay pre-processing (s/frame)"] == pytest.approx(0.002)
     assert t["distance-based pre-processing (s/frame)"] == pytest.approx(0.003)
@@ -112,11 +112,11 @@ def test_table_1a_averages_and_paper_columns(sweep):
 
 def test_tables_1b_1c(sweep):
     df = collect(sweep)
-    b = table_1b(df).loc[("high_five", "2,1")]
+    b = table_1b(df).loc[("high_five", "2,1", 100)]
     assert b["without stiffness (s/frame)"] == pytest.approx(0.09)
     assert b["with stiffness (s/frame)"] == pytest.approx(0.03)
     assert b["paper without stiffness"] == 7.95 and b["paper with stiffness"] == 0.30
-    c = table_1c(df).loc[("high_five", "2,1")]
+    c = table_1c(df).loc[("high_five", "2,1", 100)]
     assert c["SRP-WOS (s/frame)"] == pytest.approx(0.101) and c["DB-WS (s/frame)"] == pytest.approx(
         0.034
     )

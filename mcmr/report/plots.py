@@ -192,7 +192,7 @@ def time_vs_frames(df: pd.DataFrame, path: Path, footer: str) -> bool:
         strict=True,
     ):
         _lines(ax, ok, "n_frames", k)
-        ax.set_xscale("log")
+        ax.set_xticks(sorted(ok["n_frames"].unique()))
         ax.set_xlabel("frames", fontsize=8)
         ax.set_title(title, fontsize=9)
         ax.set_ylim(bottom=0)

@@ -27,7 +27,7 @@ QUALITY = {
 }
 MESH_METHODS = ("srp_wos", "srp_ws", "db_wos", "db_ws")
 LABELS = {"srp_wos": "SRP-WOS", "srp_ws": "SRP-WS", "db_wos": "DB-WOS", "db_ws": "DB-WS"}
-KEYS = ["sequence", "scales"]
+KEYS = ["sequence", "scales", "n_frames"]
 
 
 def _ok(df: pd.DataFrame) -> pd.DataFrame:
@@ -62,8 +62,7 @@ def table_1a(df: pd.DataFrame) -> pd.DataFrame:
     ok = ok[ok["mesh"].isin(["delaunay", "knn"])]
     if ok.empty:
         return pd.DataFrame()
-    g = ok.groupby(["sequence", "scales", "mesh"]).agg(
-        frames=("n_frames", "first"),
+    g = ok.groupby(["sequence", "scales", "n_frames", "mesh"]).agg(
         joints=("joints_per_character", "first"),
         connections=("mean_connections", "mean"),
         pre=("t_pre_per_frame", "mean"),
@@ -71,10 +70,7 @@ def table_1a(df: pd.DataFrame) -> pd.DataFrame:
     )
     out = g.unstack("mesh")
     out.columns = [f"{m} {c}" for c, m in out.columns]
-    keep = {
-        "frames": out.filter(like=" frames").max(axis=1),
-        "joints/char.": out.filter(like=" joints").max(axis=1),
-    }
+    keep = {"joints/char.": out.filter(like=" joints").max(axis=1)}
     res = pd.DataFrame(keep, index=out.index)
     for m, name in (("delaunay", "Delaunay"), ("knn", "distance-based")):
         if f"{m} connections" in out:
