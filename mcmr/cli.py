@@ -153,6 +153,16 @@ def _report(args: list[str]) -> int:
     return 0
 
 
+def _experiments(text: str) -> list[str]:
+    from mcmr.reproduce import EXPERIMENTS
+
+    names = [t for t in text.split(",") if t]
+    bad = [n for n in names if n not in EXPERIMENTS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown experiment {bad}; choose from {EXPERIMENTS}")
+    return names
+
+
 def _reproduce(args: list[str]) -> int:
     from mcmr.reproduce import EXPERIMENTS, reproduce
 
@@ -164,7 +174,11 @@ def _reproduce(args: list[str]) -> int:
     p.add_argument("--work", type=Path, default=Path("outputs/reproduce"), help="job outputs")
     p.add_argument("--fresh", action="store_true", help="re-run jobs already complete")
     p.add_argument(
-        "--only", nargs="+", choices=EXPERIMENTS, default=list(EXPERIMENTS), metavar="EXP"
+        "--only",
+        type=_experiments,
+        default=list(EXPERIMENTS),
+        metavar="EXP[,EXP...]",
+        help=f"comma-separated subset of {','.join(EXPERIMENTS)}",
     )
     p.add_argument("overrides", nargs="*", help="Hydra overrides appended to every experiment")
     ns = p.parse_args(args)

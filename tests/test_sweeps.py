@@ -90,8 +90,8 @@ def test_submitit_local_launcher(data_dir, tmp_path):
 
 def test_reproduce_tiny_end_to_end_resumes_and_is_deterministic(data_dir, tmp_path):
     args = [
-        "reproduce", *TINY, "solver.morph_steps=2", "timing.repeats=2", "method=db_ws,srp_wos,scmr",
-        "--only", "paper_table1",
+        "reproduce", "--only", "paper_table1", *TINY, "solver.morph_steps=2", "timing.repeats=2",
+        "method=db_ws,srp_wos,scmr",
     ]  # fmt: skip
     env = {"MCMR_DATA_DIR": str(data_dir)}
     out, work = tmp_path / "res", tmp_path / "work"
