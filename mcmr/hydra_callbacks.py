@@ -7,12 +7,13 @@ ran the jobs (the joblib and submitit launchers run them in other processes).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
+
+from mcmr.pipeline import STATUS_JSON
 
 
 class SweepOutcome(Callback):
@@ -21,11 +22,10 @@ class SweepOutcome(Callback):
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         counts = {"ok": 0, "failed": 0, "incomplete": 0}
-        for f in Path(config.hydra.sweep.dir).rglob("status.json"):
-            try:
-                status = json.loads(f.read_text()).get("status")
-            except (OSError, ValueError):
-                status = None
+        from mcmr.jobs import read_status
+
+        for f in Path(config.hydra.sweep.dir).rglob(STATUS_JSON):
+            status = (read_status(f.parent) or {}).get("status")
             key = status if status in ("ok", "failed") else "incomplete"
             counts[key] += 1
         SweepOutcome.last = counts

@@ -15,7 +15,8 @@ from typing import Any
 
 from mcmr.config import RunConfig
 from mcmr.errors import McmrError
-from mcmr.pipeline import METRICS_JSON, STATUS_JSON, run_to_dir, write_failure, write_json
+from mcmr.io.atomic import write_json
+from mcmr.pipeline import METRICS_JSON, STATUS_JSON, run_to_dir, write_failure
 from mcmr.scene import Scene
 
 log = logging.getLogger("mcmr")

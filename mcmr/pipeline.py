@@ -7,9 +7,7 @@ name, then rename) and ``metrics.json`` last, so a directory with ``metrics.json
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
-import tempfile
 import traceback
 from pathlib import Path
 from typing import Any
@@ -19,6 +17,7 @@ from omegaconf import OmegaConf
 
 from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig
 from mcmr.errors import ValidationError
+from mcmr.io.atomic import atomic_write, atomic_write_text, write_json
 from mcmr.io.data import locate
 from mcmr.io.motion_file import LoadOptions, load_bvh_motion
 from mcmr.joints import JointSelection
@@ -166,46 +165,6 @@ def job_metrics(
     return out
 
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-
-
-def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
-    os.close(fd)
-    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual permissions
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
-
-
-def write_json(path: Path, data: dict) -> None:
-    def w(tmp: str) -> None:
-        with open(tmp, "w") as f:
-            json.dump(data, f, indent=2, sort_keys=False, default=_json_default)
-            f.write("\n")
-
-    _atomic_write(path, w)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (a reader never sees a partial file)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-
-    def w(tmp: str) -> None:
-        Path(tmp).write_text(text)
-
-    _atomic_write(path, w)
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(f"not JSON serialisable: {type(o)}")
-
-
 def write_outputs(out_dir: Path, scene: Scene, result: RetargetResult, metrics: dict) -> None:
     """Write ``retargeted.npz``, then ``metrics.json``, then ``status.json`` into ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -223,7 +182,7 @@ def write_outputs(out_dir: Path, scene: Scene, result: RetargetResult, metrics: 
                 fps=np.float64(scene.fps),
             )
 
-    _atomic_write(out_dir / OUTPUT_NPZ, w)
+    atomic_write(out_dir / OUTPUT_NPZ, w)
     write_json(out_dir / METRICS_JSON, metrics)
     write_json(out_dir / STATUS_JSON, {"status": "ok"})
 

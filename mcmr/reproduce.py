@@ -11,9 +11,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from mcmr.pipeline import atomic_write_text, write_json
+from mcmr.io.atomic import atomic_write_text, write_json
 from mcmr.provenance import header_lines, provenance
-from mcmr.report.build import load_jobs, write_report
+from mcmr.report.build import write_report
 from mcmr.report.summary import claims, summary_markdown
 from mcmr.report.tables import table_1a, table_1b, table_1c, to_markdown
 from mcmr.sweep import run_sweep
@@ -49,7 +49,7 @@ def reproduce(
     sections = []
     cl = []
     if "paper_table1" in experiments:
-        t1 = load_jobs([work / "paper_table1"])
+        t1 = reports["paper_table1"]["frame"]  # the jobs its report collected
         cl = claims(t1)
         for title, make in (
             ("Table 1a: pre-processing", table_1a),

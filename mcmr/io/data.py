@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
-import tempfile
 import urllib.error
 import urllib.request
 from collections.abc import Callable
@@ -18,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mcmr.errors import DataError
+from mcmr.io.atomic import atomic_write
 
 DATA_ENV = "MCMR_DATA_DIR"
 DEFAULT_DATA_DIR = "data"
@@ -163,25 +163,22 @@ def fetch(
             log(f"ok       {entry.path} (already present)" + (f"; warning: {warn}" if warn else ""))
             out.append(dest)
             continue
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(dir=dest.parent, prefix=".fetch-", suffix=".part")
-        os.close(fd)
-        tmp = Path(tmp_name)
-        try:
+        if source_dir is not None:
+            src = Path(source_dir) / entry.path
+            if not src.is_file():
+                raise DataError(f"{entry.path} is not in {source_dir}")
+            where = str(src)
+        else:
+            where = f"{mirror.rstrip('/')}/{entry.path}" if mirror else entry.url
+
+        def w(tmp: str, entry=entry, where=where) -> str | None:
             if source_dir is not None:
-                src = Path(source_dir) / entry.path
-                if not src.is_file():
-                    raise DataError(f"{entry.path} is not in {source_dir}")
-                shutil.copyfile(src, tmp)
-                where = str(src)
+                shutil.copyfile(where, tmp)
             else:
-                url = f"{mirror.rstrip('/')}/{entry.path}" if mirror else entry.url
-                _download(url, tmp, timeout)
-                where = url
-            warn = _check(entry, tmp, where)
-            os.replace(tmp, dest)
-        finally:
-            tmp.unlink(missing_ok=True)
+                _download(where, Path(tmp), timeout)
+            return _check(entry, Path(tmp), where)  # raises on a bad file: dest untouched
+
+        warn = atomic_write(dest, w)
         log(f"fetched  {entry.path} <- {where}" + (f"; warning: {warn}" if warn else ""))
         out.append(dest)
     return out

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from mcmr.errors import ValidationError
+from mcmr.io.atomic import atomic_write_text
 from mcmr.io.motion_file import SourceFrames
 
 EULER = "ZXY"
@@ -38,6 +39,7 @@ class _Node:
     joint: int  # kept joint it stands for (helpers: the kept parent), for its position
     end_site: bool
     glob: np.ndarray | None = None  # (n, 3, 3)
+    leaf: np.ndarray | None = None  # (3,) metres: End Site offset of a kept leaf joint
 
 
 def min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -117,19 +119,13 @@ def export_nodes(
                 f"export: bone {names[parents[j]]}->{names[j]} has zero length at frame {f}"
             )
         nodes[owner[j]].glob = min_rotation(src_dir, new_dir) @ B
-    for nd in nodes:
-        if nd.end_site:
-            nd.glob = None
-    _leaf_scale(nodes, src, node_of, children, scale)
-    return nodes
-
-
-def _leaf_scale(nodes, src, node_of, children, scale) -> None:
-    """Kept leaves that are joints in the file get an End Site along the file's first child."""
     for j, kids in enumerate(children):
         nd = nodes[node_of[j]]
-        if len(kids) == 0 and not nd.end_site:
-            nd.leaf = src.leaf_offsets[j] * scale  # type: ignore[attr-defined]
+        if nd.end_site:
+            nd.glob = None
+        elif len(kids) == 0:  # a leaf that is a joint in the file: End Site along its child
+            nd.leaf = src.leaf_offsets[j] * scale
+    return nodes
 
 
 def _local_euler(nodes: list[_Node]) -> list[np.ndarray]:
@@ -180,7 +176,7 @@ def write_bvh(
         for k in kids[i]:
             emit(k, depth + 1)
         if not kids[i]:
-            leaf = getattr(nd, "leaf", np.zeros(3))
+            leaf = nd.leaf if nd.leaf is not None else np.zeros(3)
             lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {_fmt(leaf / unit)}"])
             lines.append(f"{pad}  }}")
         lines.append(f"{pad}}}")
@@ -205,8 +201,6 @@ def write_bvh(
     cols += [euler[i] for i in order]
     table = np.concatenate(cols, axis=1)
     body = "\n".join(" ".join(f"{x:.10f}" for x in row) for row in table)
-    from mcmr.pipeline import atomic_write_text
-
     out = Path(path)
     atomic_write_text(out, "\n".join(lines) + "\n" + body + "\n")
     return out
@@ -222,8 +216,6 @@ def write_positions_csv(
 ) -> Path:
     """Long-format CSV: frame, time (s), character, joint, x, y, z (metres, +Y up)."""
     import pandas as pd
-
-    from mcmr.pipeline import atomic_write_text
 
     n, m, _ = positions.shape
     df = pd.DataFrame(

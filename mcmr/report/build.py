@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from mcmr.pipeline import atomic_write_text
+from mcmr.io.atomic import atomic_write_text
 from mcmr.provenance import header_lines, provenance
 from mcmr.report import plots
 from mcmr.report.collect import collect, long_format, status_counts

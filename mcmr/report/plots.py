@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from mcmr.io.atomic import atomic_write  # noqa: E402
 from mcmr.pipeline import OUTPUT_NPZ  # noqa: E402
 
 SCALED_COLOUR = "#2ca02c"  # the scaled character is green, as in the paper's Figure 4
@@ -27,15 +28,12 @@ METHOD_STYLE = {
 
 
 def _save(fig, path: Path, footer: str) -> None:
-    from mcmr.pipeline import _atomic_write
-
     fig.text(0.005, 0.003, footer, fontsize=5, color="0.4", ha="left", va="bottom")
 
     def w(tmp: str) -> None:
         fig.savefig(tmp, dpi=110, format="png", metadata={"Description": footer})
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(path, w)
+    atomic_write(path, w)
     plt.close(fig)
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from mcmr.io.atomic import atomic_write_text
 from mcmr.paper import paper_row
 
 QUALITY = {
@@ -181,8 +182,6 @@ def to_html(t: pd.DataFrame, title: str) -> str:
 
 def write_table(t: pd.DataFrame, out_dir: Path, name: str, title: str, header: list[str]) -> None:
     """``name.csv`` (with ``#`` provenance lines), ``name.md`` and ``name.html``."""
-    from mcmr.pipeline import atomic_write_text
-
     csv = "".join(f"# {h}\n" for h in header) + t.to_csv()
     atomic_write_text(out_dir / f"{name}.csv", csv)
     prov = "\n".join(f"<!-- {h} -->" for h in header)
