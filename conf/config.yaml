@@ -15,6 +15,9 @@ data_dir: ${oc.env:MCMR_DATA_DIR,data}
 
 # A sweep run again into the same directory skips the jobs that completed (same overrides).
 resume: false
+# BLAS threads of every job, whichever launcher runs it (threadpoolctl). Fixed so that results do
+# not depend on the launcher: bit-identical for one thread count on one machine (docs/method.md).
+blas_threads: 1
 # Set by the experiment files; recorded in every metrics.json.
 experiment_name: null
 

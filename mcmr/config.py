@@ -19,6 +19,7 @@ from mcmr.methods import Method
 from mcmr.metrics import MetricsSpec
 from mcmr.retarget import SolverConfig
 from mcmr.stiffness import STIFFNESS_CLASSES
+from mcmr.threads import DEFAULT_BLAS_THREADS
 
 
 @dataclass
@@ -184,6 +185,11 @@ class RunConfig:
     data_dir: str = "data"
     experiment_name: str | None = None
     resume: bool = False
+    blas_threads: int = DEFAULT_BLAS_THREADS
+
+    def validate(self) -> None:
+        if self.blas_threads < 1:
+            raise ConfigError(f"blas_threads must be >= 1, got {self.blas_threads}")
 
 
 def parse_run_config(cfg: DictConfig | dict) -> RunConfig:
@@ -199,6 +205,6 @@ def parse_run_config(cfg: DictConfig | dict) -> RunConfig:
         key = getattr(e, "full_key", None)
         msg = str(e).splitlines()[0]
         raise ConfigError(f"config key {key!r}: {msg}" if key else f"config: {msg}") from None
-    for part in (run.sequence, run.skeleton, run.mesh, run.method, run.metrics, run.timing):
+    for part in (run, run.sequence, run.skeleton, run.mesh, run.method, run.metrics, run.timing):
         part.validate()
     return run

@@ -27,6 +27,7 @@ from mcmr.scene import Character, Scene, make_scene
 from mcmr.scenes import loop_with_reverse
 from mcmr.stiffness import stiffness_weights
 from mcmr.targets import target_lengths
+from mcmr.threads import fixed_blas_threads
 
 OUTPUT_NPZ = "retargeted.npz"
 METRICS_JSON = "metrics.json"
@@ -99,8 +100,8 @@ TIMED = ("t_pre", "t_retarget")
 def solve_timed(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
     """:func:`solve` ``run.timing.repeats`` times; timings become the mean over the repeats.
 
-    Adds ``repeats``, ``<t>_std`` and ``repeats_identical`` (every repeat gave the same positions,
-    bit for bit) to the stats.
+    Adds ``repeats``, ``<t>_std``, ``<t>_min``, ``<t>_max`` and ``repeats_identical`` (every
+    repeat gave the same positions, bit for bit) to the stats.
     """
     runs = [solve(run, scene) for _ in range(run.timing.repeats)]
     result, lengths = runs[-1]
@@ -109,6 +110,7 @@ def solve_timed(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarra
     for key in TIMED:
         t = np.array([r.stats[key] for r, _ in runs])
         stats[key], stats[f"{key}_std"] = float(t.mean()), float(t.std())
+        stats[f"{key}_min"], stats[f"{key}_max"] = float(t.min()), float(t.max())
         stats[f"{key}_per_frame"] = stats[key] / n
     stats["t_total_per_frame"] = (stats["t_pre"] + stats["t_retarget"]) / n
     stats["repeats"] = len(runs)
@@ -213,10 +215,14 @@ def run_to_dir(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / RUN_CONFIG, OmegaConf.to_yaml(OmegaConf.structured(run)))
-    if scene is None:
-        scene = load_scene(run.sequence, run.skeleton, run.data_dir)
-    result, lengths = solve_timed(run, scene)
-    metrics = job_metrics(run, scene, result, quality_metrics(run, scene, result, lengths))
+    # Every launcher and `mcmr reproduce` come through here: the BLAS thread count is the job's
+    # own, not the worker process's (mcmr.threads).
+    with fixed_blas_threads(run.blas_threads) as blas:
+        if scene is None:
+            scene = load_scene(run.sequence, run.skeleton, run.data_dir)
+        result, lengths = solve_timed(run, scene)
+        metrics = job_metrics(run, scene, result, quality_metrics(run, scene, result, lengths))
+    metrics.update(blas)
     metrics.update(extra or {})
     write_outputs(out, scene, result, metrics)
     return metrics

@@ -60,8 +60,20 @@ def _blas() -> str:
     )
 
 
-def provenance(command: str | None = None) -> dict[str, str]:
-    """Command, commit, UTC date, machine (CPU, cores, BLAS threads) and package versions."""
+def jobs_blas(threads: list, kernels: list) -> str:
+    """The BLAS thread counts and kernels a set of jobs ran with (from their metrics.json)."""
+    t = sorted({int(v) for v in threads if v == v and v is not None})
+    k = sorted({str(v) for v in kernels if isinstance(v, str)})
+    if not t:
+        return "not recorded by the jobs"
+    return f"{' and '.join(map(str, t))} thread{'s' if t != [1] else ''} ({'; '.join(k)})"
+
+
+def provenance(command: str | None = None, job_blas: str | None = None) -> dict[str, str]:
+    """Command, commit, UTC date, machine (CPU, cores, BLAS threads) and package versions.
+
+    ``job_blas``: what the jobs behind the file ran with (:func:`jobs_blas`); the ``blas`` entry
+    is the process writing the file."""
     versions = []
     for p in PACKAGES:
         try:
@@ -74,6 +86,7 @@ def provenance(command: str | None = None) -> dict[str, str]:
         "date": dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
         "machine": f"{_cpu()}, {os.cpu_count()} cores, {platform.system()} {platform.release()}",
         "blas": _blas(),
+        **({"jobs_blas_threads": job_blas} if job_blas is not None else {}),
         "python": platform.python_version(),
         "packages": ", ".join(versions),
     }

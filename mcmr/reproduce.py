@@ -11,9 +11,11 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import pandas as pd
+
 from mcmr.io.atomic import atomic_write_text, write_json
 from mcmr.provenance import header_lines, provenance
-from mcmr.report.build import write_report
+from mcmr.report.build import jobs_blas_of, write_report
 from mcmr.report.summary import claims, summary_markdown
 from mcmr.report.tables import table_1a, table_1b, table_1c, to_markdown
 from mcmr.sweep import run_sweep
@@ -44,7 +46,8 @@ def reproduce(
     reports = {}
     for exp in experiments:
         reports[exp] = write_report([work / exp], out / exp, command)
-    prov = provenance(command)
+    frames = pd.concat([reports[e]["frame"] for e in experiments], ignore_index=True)
+    prov = provenance(command, jobs_blas_of(frames))
     header = header_lines(prov)
     sections = []
     cl = []

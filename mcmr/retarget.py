@@ -336,18 +336,25 @@ def _frames(scene: Scene, start: int, stop: int) -> Scene:
     return make_scene(chars)
 
 
-def _solve_window(scene, meshes, lengths, S, cfg, floor_height, start, stop):
+def _solve_window(scene, meshes, lengths, S, cfg, floor_height, start, stop, blas_threads):
+    from mcmr.threads import fixed_blas_threads
+
     sub = _frames(scene, start, stop)
     sub_meshes = InteractionMeshes(meshes.kind, meshes.edges[start:stop], meshes.n_joints)
-    return _solve_scene(sub, sub_meshes, lengths, S, cfg, floor_height)
+    # A joblib worker starts with its own BLAS thread count: use the caller's (mcmr.threads).
+    with fixed_blas_threads(blas_threads):
+        return _solve_scene(sub, sub_meshes, lengths, S, cfg, floor_height)
 
 
 def _solve_windowed(scene, meshes, lengths, S, cfg, floor_height):
     """Overlapping windows solved independently (joblib), cross-faded, bones re-projected."""
     from mcmr.windowed import blend_windows, window_ranges
 
+    from mcmr.threads import blas_state
+
     ranges = window_ranges(scene.n_frames, cfg.window, cfg.window_overlap)
-    args = [(scene, meshes, lengths, S, cfg, floor_height, s, e) for s, e in ranges]
+    threads = max(1, blas_state()["blas_threads_actual"])
+    args = [(scene, meshes, lengths, S, cfg, floor_height, s, e, threads) for s, e in ranges]
     if cfg.n_jobs == 1 or len(ranges) == 1:
         parts = [_solve_window(*a) for a in args]
     else:

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 from helpers import mcmr
@@ -189,3 +190,44 @@ def test_report_of_a_missing_directory_fails_cleanly(tmp_path):
     assert r.returncode == 1 and "does not exist" in r.stderr and "Traceback" not in r.stderr
     with pytest.raises(DataError, match="no jobs"):
         collect(tmp_path)
+
+
+def _timed(seq, method, t_ret, std, repeats=3, **kw):
+    m = _metrics(seq, method, 0.002, t_ret, 12.0, **kw)
+    m.update(repeats=repeats, t_retarget_std=std * m["n_frames"], t_pre_std=0.0)
+    return m
+
+
+@pytest.mark.parametrize(
+    ("wos", "ws", "spread", "verdict"),
+    [
+        (0.09, 0.03, 0.001, "reproduced"),  # 3.0 +- 0.2
+        (0.09, 0.03, 0.02, "not reproduced (inside the noise)"),  # 3.0 +- 4.3 contains 1
+        (0.0315, 0.03, 0.003, "not reproduced (inside the noise)"),  # 1.05 +- 0.29
+        (0.02, 0.03, 0.0005, "not reproduced"),  # 0.67 +- 0.03: slower, beyond the noise
+        (0.045, 0.03, 0.0005, "partly reproduced"),  # 1.5 +- 0.06
+    ],
+)
+def test_timing_verdict_says_when_the_difference_is_inside_the_noise(
+    tmp_path, wos, ws, spread, verdict
+):
+    root = tmp_path / "s"
+    _job(root, 0, "ok", _timed("high_five", "db_wos", wos, spread))
+    _job(root, 1, "ok", _timed("high_five", "db_ws", ws, spread))
+    c = {c.claim.split()[0]: c for c in claims(collect(root))}["Stiffness"]
+    assert c.verdict == verdict
+    r = wos / ws
+    band = 2 * r * np.hypot(spread / wos, spread / ws)
+    assert f"{r:.2f} ± {band:.2f}" in c.measured
+
+
+def test_report_records_the_blas_threads_of_its_jobs(sweep, tmp_path):
+    for d in ("0", "1"):
+        f = sweep / d / "metrics.json"
+        m = json.loads(f.read_text())
+        m.update(blas_threads=1, blas_threads_actual=1, blas_kernel="openblas 0.3.31 Haswell")
+        f.write_text(json.dumps(m))
+    write_report([sweep], tmp_path / "rep", "mcmr report test")
+    for name in ("table1a.csv", "quality.md", "jobs.csv", "report.md"):
+        text = (tmp_path / "rep" / name).read_text()
+        assert "jobs_blas_threads: 1 thread (openblas 0.3.31 Haswell)" in text, name

@@ -102,7 +102,10 @@ def test_reproduce_tiny_end_to_end_resumes_and_is_deterministic(data_dir, tmp_pa
     assert summary.count("**") >= 12  # six claims, each with a bold verdict
     assert "commit: " in summary and "machine: " in summary
     assert (out / "paper_table1" / "table1a.md").is_file()
-    assert json.loads((out / "provenance.json").read_text())["experiments"] == ["paper_table1"]
+    prov = json.loads((out / "provenance.json").read_text())
+    assert prov["experiments"] == ["paper_table1"]
+    assert prov["jobs_blas_threads"].startswith("1 thread (openblas ")
+    assert "jobs_blas_threads: 1 thread" in (out / "paper_table1" / "table1b.csv").read_text()
     m = json.loads((work / "paper_table1" / "0" / "metrics.json").read_text())
     assert m["repeats"] == 2 and m["repeats_identical"] is True
     again = mcmr(*args, "--out", str(out), "--work", str(work), env=env)

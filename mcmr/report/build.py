@@ -7,7 +7,7 @@ from pathlib import Path
 import pandas as pd
 
 from mcmr.io.atomic import atomic_write_text
-from mcmr.provenance import header_lines, provenance
+from mcmr.provenance import header_lines, jobs_blas, provenance
 from mcmr.report import plots
 from mcmr.report.collect import collect, long_format, status_counts
 from mcmr.report.tables import quality_table, table_1a, table_1b, table_1c, to_markdown, write_table
@@ -84,6 +84,14 @@ def write_figures(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
     return made
 
 
+def jobs_blas_of(df: pd.DataFrame) -> str:
+    """The BLAS threads and kernels the jobs of ``df`` ran with (see mcmr.threads)."""
+    threads, kernels = (
+        list(df[c]) if c in df else [] for c in ("blas_threads_actual", "blas_kernel")
+    )
+    return jobs_blas(threads, kernels)
+
+
 def write_report(
     sweep_dirs: list[str | Path], out_dir: str | Path, command: str | None = None
 ) -> dict:
@@ -95,7 +103,7 @@ def write_report(
     df = load_jobs(dirs)  # first: a bad sweep directory fails before anything is written
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    prov = provenance(command)
+    prov = provenance(command, jobs_blas_of(df))
     header = header_lines(prov)
     files: list[Path] = []
     body = "".join(f"# {h}\n" for h in header)

@@ -49,43 +49,112 @@ def _none(claim: str, paper: str, rule: str) -> Claim:
     return Claim(claim, paper, "no jobs for this claim", "not measured", rule)
 
 
+NOISE_SIGMAS = 2.0
+
+
+@dataclass
+class TimingRatio:
+    """``num / den`` of mean per-frame times, with the spread over the jobs' repeats.
+
+    ``rel_spread``: relative standard deviation of the ratio, from each side's per-repeat
+    standard deviation (``<t>_std``); 0 when a job ran once (spread not measured).
+    """
+
+    ratio: float
+    rel_spread: float
+    repeats: int
+
+    @property
+    def low(self) -> float:
+        return self.ratio * (1 - NOISE_SIGMAS * self.rel_spread)
+
+    @property
+    def high(self) -> float:
+        return self.ratio * (1 + NOISE_SIGMAS * self.rel_spread)
+
+    def inside_noise(self, value: float = 1.0) -> bool:
+        """True if ``value`` is within the ratio's noise band (never with one repeat)."""
+        return self.repeats > 1 and self.low <= value <= self.high
+
+    def __str__(self) -> str:
+        if self.repeats < 2:
+            return f"{self.ratio:.2f} (1 repeat: spread not measured)"
+        return f"{self.ratio:.2f} ± {NOISE_SIGMAS * self.rel_spread * self.ratio:.2f}"
+
+
+def _mean_sd(g: pd.DataFrame, col: str) -> tuple[float, float, int]:
+    """Mean per-frame time of jobs ``g``, the RMS of their per-repeat standard deviations
+    (0 where a job ran once) and the fewest repeats of any of them."""
+    base = col.removesuffix("_per_frame")
+    std_col = f"{base}_std"
+    reps = int(g["repeats"].min()) if "repeats" in g and g["repeats"].notna().all() else 1
+    sd = 0.0
+    if reps > 1 and std_col in g:
+        sd = float(np.sqrt(np.mean((g[std_col].astype(float) / g["n_frames"]) ** 2)))
+    return float(g[col].astype(float).mean()), sd, reps
+
+
+def timing_ratios(num: pd.DataFrame, den: pd.DataFrame, col: str) -> dict[str, TimingRatio]:
+    """Per sequence, the ratio of ``col`` (a ``*_per_frame`` time) between two sets of jobs."""
+    out = {}
+    for s, a in num.groupby("sequence"):
+        b = den[den["sequence"] == s]
+        if b.empty:
+            continue
+        (ma, sa, ra), (mb, sb, rb) = _mean_sd(a, col), _mean_sd(b, col)
+        rel = float(np.hypot(sa / ma, sb / mb)) if ma > 0 and mb > 0 else float("inf")
+        out[s] = TimingRatio(ma / mb, rel, min(ra, rb))
+    return out
+
+
+def _timing_verdict(r: dict[str, TimingRatio], full: float, partly: float | None) -> str:
+    """``reproduced`` if every ratio's noise band lies above ``full``, ``partly`` above
+    ``partly``; ``inside the noise`` if any band contains 1; else ``not reproduced``."""
+    if any(v.inside_noise(1.0) for v in r.values()):
+        return "not reproduced (inside the noise)"
+    if all(v.low >= full for v in r.values()):
+        return "reproduced"
+    if partly is not None and all(v.low > partly for v in r.values()):
+        return "partly reproduced"
+    return "not reproduced"
+
+
+NOISE_RULE = (
+    f"ratio ± {NOISE_SIGMAS:g} standard deviations over the timing repeats of each job; where "
+    "that band contains 1 the difference is inside the noise"
+)
+
+
 def preprocessing(t1: pd.DataFrame) -> Claim:
     claim = "Pre-processing is a little slower with the distance-based mesh than with Delaunay"
     paper = "DB / Delaunay pre-processing time: " + _paper_ratio("db_pre", "delaunay_pre")
-    rule = "reproduced if DB / Delaunay > 1 on every sequence"
+    rule = f"reproduced if DB / Delaunay > 1 on every sequence beyond the noise; {NOISE_RULE}"
     d = _ok(t1, scales="2,1")
     if d.empty or not {"delaunay", "knn"} <= set(d["mesh"]):
         return _none(claim, paper, rule)
-    r = {}
-    for s, g in d.groupby("sequence"):
-        r[s] = (
-            g[g.mesh == "knn"]["t_pre_per_frame"].mean()
-            / g[g.mesh == "delaunay"]["t_pre_per_frame"].mean()
-        )
-    verdict = "reproduced" if all(v > 1 for v in r.values()) else "not reproduced"
-    return Claim(claim, paper, "DB / Delaunay: " + _fmt_seq(r, ".2f"), verdict, rule)
+    r = timing_ratios(_ok(d, mesh="knn"), _ok(d, mesh="delaunay"), "t_pre_per_frame")
+    verdict = _timing_verdict(r, 1.0, None)
+    return Claim(claim, paper, "DB / Delaunay: " + _fmt_seq(r, ""), verdict, rule)
 
 
 def stiffness_speed(t1: pd.DataFrame) -> Claim:
     claim = "Stiffness cuts the retargeting time"
     paper = "DB-WOS / DB-WS retargeting time: " + _paper_ratio("retarget_wos", "retarget_ws")
-    rule = "reproduced if DB-WOS / DB-WS >= 2 on every sequence, partly if > 1.1"
+    rule = (
+        "reproduced if DB-WOS / DB-WS >= 2 on every sequence beyond the noise, partly if > 1.1; "
+        f"{NOISE_RULE}. The repeats run back to back inside a job, so a change of machine load "
+        "between jobs is not in the band: the linearisation counts, which do not depend on the "
+        "machine, are given beside"
+    )
     d = _ok(t1, scales="2,1")
     wos, ws = _ok(d, method="db_wos"), _ok(d, method="db_ws")
     if wos.empty or ws.empty:
         return _none(claim, paper, rule)
-    a, b = _per_seq(wos, "t_retarget_per_frame"), _per_seq(ws, "t_retarget_per_frame")
+    r = timing_ratios(wos, ws, "t_retarget_per_frame")
     ia, ib = _per_seq(wos, "iterations"), _per_seq(ws, "iterations")
-    r = {s: a[s] / b[s] for s in a if s in b}
-    verdict = (
-        "reproduced"
-        if all(v >= 2 for v in r.values())
-        else "partly reproduced"
-        if all(v > 1.1 for v in r.values())
-        else "not reproduced"
-    )
+    verdict = _timing_verdict(r, 2.0, 1.1)
     its = ", ".join(f"{s} {ia[s]:.0f} vs {ib[s]:.0f}" for s in r)
-    measured = f"DB-WOS / DB-WS: {_fmt_seq(r, '.2f')} (linearisations {its})"
+    measured = f"DB-WOS / DB-WS: {_fmt_seq(r, '')} (linearisations {its})"
     return Claim(claim, paper, measured, verdict, rule)
 
 
