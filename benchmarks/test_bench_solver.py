@@ -179,7 +179,7 @@ def test_bench_banded_cholesky_floor(benchmark, conf_dir, data_dir, real_scenes,
 
     from mcmr.energy import linearise_bones
     from mcmr.methods import get_method
-    from mcmr.retarget import space_time_energy
+    from mcmr.solve import build_problem
     from mcmr.solvers.banded import BandedSolver
 
     run = compose_run(conf_dir, data_dir, "method=db_ws", "target.scales=[2.0,1.0]")
@@ -188,9 +188,9 @@ def test_bench_banded_cholesky_floor(benchmark, conf_dir, data_dir, real_scenes,
     method = get_method(run.method.name)
     meshes, _ = build_meshes(scene.positions, method.mesh, run.mesh.n_neighbors)
     S = np.ones((scene.n_joints, 3))
-    energy = space_time_energy(scene, meshes, S, run.solver)
+    problem = build_problem(scene, meshes, lengths, S, method, run.solver, 0.0)
     solver = BandedSolver()
-    solver.prepare(energy.Q, scene.n_frames, scene.n_joints)
+    solver.prepare(problem.Q, scene.n_frames, scene.n_joints)
     _, _, _, ab = solver.reduce(linearise_bones(scene.positions, scene.bones, lengths))
     if precision == "float32":
         ab32 = ab.astype(np.float32)
@@ -207,3 +207,42 @@ def test_bench_banded_cholesky_floor(benchmark, conf_dir, data_dir, real_scenes,
         floor_s_per_frame=t * iters / scene.n_frames,
         paper_target_s_per_frame=0.41 / 100,
     )
+
+
+@pytest.mark.parametrize("seq", SEQUENCES)
+def test_bench_mcmr_against_db_ws(benchmark, conf_dir, data_dir, real_scenes, seq):
+    """mcmr's method against DB-WS on the same case, A at 2.0x, solves interleaved (3 each).
+
+    ``ratio_median``: median over the rounds of mcmr's total time per frame over DB-WS's
+    (issue target: at most 2)."""
+    import time
+
+    runs = {
+        m: compose_run(conf_dir, data_dir, f"method={m}", "target.scales=[2.0,1.0]")
+        for m in ("db_ws", "mcmr")
+    }
+    scene = real_scenes[seq]
+    times: dict[str, list[float]] = {"db_ws": [], "mcmr": []}
+    iters = {}
+
+    def rounds():
+        for m, run in runs.items():
+            t0 = time.perf_counter()
+            result, _ = solve(run, scene)
+            times[m].append((time.perf_counter() - t0) / scene.n_frames)
+            iters[m] = result.stats["iterations"]
+        return result
+
+    result = benchmark.pedantic(rounds, rounds=3, iterations=1)
+    ratios = [a / b for a, b in zip(times["mcmr"], times["db_ws"], strict=True)]
+    benchmark.extra_info.update(
+        sequence=seq,
+        mcmr_s_per_frame=float(np.median(times["mcmr"])),
+        db_ws_s_per_frame=float(np.median(times["db_ws"])),
+        ratio_median=float(np.median(ratios)),
+        ratio_min=float(np.min(ratios)),
+        ratio_max=float(np.max(ratios)),
+        iterations_mcmr=iters["mcmr"],
+        iterations_db_ws=iters["db_ws"],
+    )
+    assert result.stats["converged"] and result.stats["bone_err_max"] <= 1e-6

@@ -1,7 +1,7 @@
 """mcmr: multi-character motion retargeting with interaction meshes.
 
 The library is usable without Hydra: build a :class:`~mcmr.scene.Scene`, pick a method and call
-:func:`mcmr.retarget.retarget`. Conventions (units, axes, shapes) live in :mod:`mcmr.conventions`.
+:func:`mcmr.solve.retarget`. Conventions (units, axes, shapes) live in :mod:`mcmr.conventions`.
 """
 
 from mcmr.errors import McmrError

@@ -101,7 +101,7 @@ def animate(
         ax.set_aspect("equal")
         ax.set_xticks([])
         ax.set_yticks([])
-        ax.axhline(0.0, color="0.8", lw=0.8, zorder=0)
+        ax.axhline(0.0, color="0.35", lw=1.0, zorder=0)  # the floor
         ax.set_title(panels[k][0], fontsize=9)
         segs = []
         for j, p in enumerate(parents):

@@ -13,11 +13,12 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from mcmr.contacts import FootContactSpec
 from mcmr.errors import ConfigError
 from mcmr.mesh import MESH_KINDS
 from mcmr.methods import Method
 from mcmr.metrics import MetricsSpec
-from mcmr.retarget import SolverConfig
+from mcmr.solve.settings import SolverConfig
 from mcmr.stiffness import STIFFNESS_CLASSES
 from mcmr.threads import DEFAULT_BLAS_THREADS
 
@@ -77,9 +78,13 @@ class SkeletonConfig:
     end_effectors: list[str] = field(default_factory=list)
     spine: list[str] = field(default_factory=list)
     feet: list[str] = field(default_factory=list)
+    knees: list[str] = field(default_factory=list)
+    elbows: list[str] = field(default_factory=list)
     bone_class: dict[str, str] = field(default_factory=dict)
+    foot_contact: FootContactSpec = field(default_factory=FootContactSpec)
 
     def validate(self) -> None:
+        self.foot_contact.validate()
         for joint, cls in self.stiffness.items():
             if cls not in STIFFNESS_CLASSES:
                 raise ConfigError(
@@ -106,19 +111,43 @@ class StiffnessConfig:
 
 @dataclass
 class MethodConfig:
+    """A method (``conf/method/*.yaml``); the fields are :class:`mcmr.methods.Method`'s."""
+
     name: str = "db_ws"
     label: str = "DB-WS"
     mesh: str = "knn"
     stiffness: bool = True
+    laplacian: str = "paper"
+    cross_scale: str = "one"
+    contacts: bool = False
+    floor: bool = False
+    collisions: bool = False
+    slide_weight: float = 1000.0
+    interaction_contacts: bool = False
+    interaction_weight: float = 10.0
 
     def validate(self) -> None:
         if self.mesh not in (*MESH_KINDS, "none"):
             raise ConfigError(
                 f"method.mesh must be one of {(*MESH_KINDS, 'none')}, got {self.mesh!r}"
             )
+        self.to_method()
 
     def to_method(self) -> Method:
-        return Method(self.name, self.mesh, self.stiffness, self.label)
+        return Method(
+            self.name,
+            self.mesh,
+            self.stiffness,
+            self.label,
+            self.laplacian,
+            self.cross_scale,
+            self.contacts,
+            self.floor,
+            self.collisions,
+            self.slide_weight,
+            self.interaction_contacts,
+            self.interaction_weight,
+        )
 
 
 @dataclass
@@ -141,6 +170,9 @@ class MetricsConfig:
             end_effectors=tuple(skel.end_effectors),
             spine=tuple(skel.spine),
             feet=tuple(skel.feet),
+            knees=tuple(skel.knees),
+            foot_contact=skel.foot_contact if skel.foot_contact.joints else None,
+            elbows=tuple(skel.elbows),
             bone_class=dict(skel.bone_class),
             radius=dict(self.capsule_radius),
             interaction_threshold=self.interaction_threshold,

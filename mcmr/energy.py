@@ -159,3 +159,57 @@ def assemble(terms: list[QuadraticTerm]) -> tuple[sp.csc_matrix, np.ndarray]:
         Q = Q + t.normal_matrix()
         c = c + t.rhs()
     return Q.tocsc(), c
+
+
+@dataclass
+class FrameRows:
+    """Extra linear equality rows of each frame, ``A[i, e] . x_i = r[i, e]`` for e < count[i].
+
+    Contacts, active floor and collision constraints: each row involves one frame's unknowns
+    only, so it joins that frame's bone rows in the banded solver's per-frame null space.
+
+    Attributes:
+        A: (n, E, 3m) rows over frame i's unknowns (joint-major, then axis); rows past
+            ``count[i]`` are zero.
+        r: (n, E) right-hand sides, metres.
+        count: (n,) number of rows used in each frame.
+    """
+
+    A: np.ndarray
+    r: np.ndarray
+    count: np.ndarray
+
+    @staticmethod
+    def empty(n: int, m: int) -> FrameRows:
+        return FrameRows(np.zeros((n, 0, 3 * m)), np.zeros((n, 0)), np.zeros(n, dtype=np.int64))
+
+    @staticmethod
+    def from_rows(n: int, m: int, rows: list[tuple[int, np.ndarray, float]]) -> FrameRows:
+        """From ``(frame, row (3m,), rhs)`` triples, in order within each frame."""
+        count = np.bincount([f for f, _, _ in rows], minlength=n).astype(np.int64)
+        E = int(count.max()) if len(rows) else 0
+        A, r = np.zeros((n, E, 3 * m)), np.zeros((n, E))
+        fill = np.zeros(n, dtype=np.int64)
+        for f, a, v in rows:
+            A[f, fill[f]], r[f, fill[f]] = a, v
+            fill[f] += 1
+        return FrameRows(A, r, count)
+
+    @property
+    def total(self) -> int:
+        return int(self.count.sum())
+
+    def mask(self) -> np.ndarray:
+        """(n, E) True where a row is used."""
+        return np.arange(self.A.shape[1])[None, :] < self.count[:, None]
+
+    def sparse(self) -> tuple[sp.csr_matrix, np.ndarray]:
+        """The used rows as a sparse (total, 3mn) matrix in frame order, and their rhs."""
+        n, _, s = self.A.shape
+        f, e = np.nonzero(self.mask())
+        rows = self.A[f, e]
+        r_idx, c_idx = np.nonzero(rows)
+        H = sp.csr_matrix(
+            (rows[r_idx, c_idx], (r_idx, f[r_idx] * s + c_idx)), shape=(len(f), n * s)
+        )
+        return H, self.r[f, e]

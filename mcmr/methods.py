@@ -1,4 +1,6 @@
-"""The retargeting methods: the paper's four scenarios and the single-character baseline."""
+"""The retargeting methods: the paper's four scenarios, the single-character baseline, and
+mcmr's own method (the paper's DB-WS with scale-consistent targets, foot contacts, the floor and
+collisions; each part its own switch)."""
 
 from __future__ import annotations
 
@@ -6,22 +8,72 @@ from dataclasses import dataclass
 
 from mcmr.errors import ConfigError
 
+LAPLACIAN_KINDS = ("paper", "scaled", "scaled_previous")
+CROSS_SCALES = ("one", "mean")
+
 
 @dataclass(frozen=True)
 class Method:
-    """A method: which interaction mesh, and whether joint stiffness is used.
+    """A method: which interaction mesh, whether joint stiffness is used, and mcmr's own parts.
 
-    ``mesh`` is 'delaunay', 'knn' or 'none' (the SCMR baseline, no interaction mesh).
+    Attributes:
+        mesh: 'delaunay', 'knn' or 'none' (the SCMR baseline, no interaction mesh).
+        stiffness: stiffness-weighted Laplacian.
+        laplacian: 'paper' (targets as ``solver.laplacian_target`` says), 'scaled'
+            (scale-consistent: an edge inside one character is scaled by that character's
+            size factor at the morph step) or 'scaled_previous' (the previous step's result,
+            scaled by each character's growth since; docs/method.md).
+        cross_scale: with 'scaled', the factor of an edge between two characters: 'one'
+            (the source's offset) or 'mean' (the mean of the two factors).
+        contacts: hold the source's planted feet on the (scaled) floor, without sliding.
+        floor: no joint of any character below the floor (inequality, active set).
+        collisions: no capsule of one character inside another's (inequality, active set).
+        slide_weight: weight of the no-sliding term of planted feet (per-frame differences, m).
+        interaction_contacts: end effectors of different characters in contact in the source
+            keep their source offset (a soft term of weight ``interaction_weight``).
     """
 
     name: str
     mesh: str
     stiffness: bool
     label: str
+    laplacian: str = "paper"
+    cross_scale: str = "one"
+    contacts: bool = False
+    floor: bool = False
+    collisions: bool = False
+    slide_weight: float = 1000.0
+    interaction_contacts: bool = False
+    interaction_weight: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.laplacian not in LAPLACIAN_KINDS:
+            raise ConfigError(
+                f"method.laplacian must be one of {LAPLACIAN_KINDS}, got {self.laplacian!r}"
+            )
+        if self.cross_scale not in CROSS_SCALES:
+            raise ConfigError(
+                f"method.cross_scale must be one of {CROSS_SCALES}, got {self.cross_scale!r}"
+            )
+        for key in ("slide_weight", "interaction_weight"):
+            v = getattr(self, key)
+            if not (v >= 0 and v < float("inf")):
+                raise ConfigError(f"method.{key} must be a number >= 0, got {v!r}")
 
     @property
     def is_baseline(self) -> bool:
         return self.mesh == "none"
+
+    @property
+    def is_paper(self) -> bool:
+        """The paper's formulation: none of mcmr's own parts switched on."""
+        own = (self.contacts, self.floor, self.collisions, self.interaction_contacts)
+        return self.laplacian == "paper" and not any(own)
+
+    @property
+    def couples_characters(self) -> bool:
+        """True if a part besides the mesh couples characters (no splitting into groups)."""
+        return self.collisions or self.interaction_contacts
 
 
 METHODS: dict[str, Method] = {
@@ -32,6 +84,9 @@ METHODS: dict[str, Method] = {
         Method("db_wos", "knn", False, "DB-WOS"),
         Method("db_ws", "knn", True, "DB-WS"),
         Method("scmr", "none", False, "SCMR"),
+        Method(
+            "mcmr", "knn", True, "MCMR", "scaled_previous", "one", True, True, True, 1000.0, True
+        ),
     )
 }
 MESH_METHODS = ("srp_wos", "srp_ws", "db_wos", "db_ws")

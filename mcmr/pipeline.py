@@ -16,15 +16,15 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig
-from mcmr.errors import ValidationError
+from mcmr.errors import ConfigError, ValidationError
 from mcmr.io.atomic import atomic_write, atomic_write_text, write_json
 from mcmr.io.data import locate
 from mcmr.io.motion_file import LoadOptions, load_bvh_motion
 from mcmr.joints import JointSelection
-from mcmr.metrics import Skeletons, compute_metrics
-from mcmr.retarget import RetargetResult, retarget
+from mcmr.metrics import Skeletons, compute_metrics, contact_gap_metrics
 from mcmr.scene import Character, Scene, make_scene
 from mcmr.scenes import loop_with_reverse
+from mcmr.solve import RetargetResult, retarget
 from mcmr.stiffness import stiffness_weights
 from mcmr.targets import target_lengths
 from mcmr.threads import fixed_blas_threads
@@ -90,8 +90,28 @@ def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
         run.solver,
         n_neighbors=run.mesh.n_neighbors,
         floor_height=run.skeleton.floor_height,
+        foot_contact=run.skeleton.foot_contact,
+        capsule_radius=capsule_radii(run, scene) if method.collisions else None,
+        end_effectors=tuple(run.skeleton.end_effectors),
+        contact_threshold=run.sequence.contact_threshold or run.metrics.contact_threshold,
     )
     return result, lengths
+
+
+def capsule_radii(run: RunConfig, scene: Scene) -> np.ndarray:
+    """(B,) capsule radius of each bone at scale 1 (``skeleton.bone_class`` ->
+    ``metrics.capsule_radius``), metres."""
+    out = []
+    for child, _ in scene.bones:
+        name = scene.joint_names[child]
+        cls = run.skeleton.bone_class.get(name)
+        if cls is None or cls not in run.metrics.capsule_radius:
+            raise ConfigError(
+                f"skeleton.bone_class: bone {name!r} has no capsule class with a radius in "
+                f"metrics.capsule_radius (method.collisions needs one for every bone)"
+            )
+        out.append(float(run.metrics.capsule_radius[cls]))
+    return np.asarray(out)
 
 
 TIMED = ("t_pre", "t_retarget")
@@ -129,6 +149,8 @@ def quality_metrics(run: RunConfig, scene: Scene, result: RetargetResult, length
         contact_threshold=seq.contact_threshold or spec.contact_threshold,
     )
     q = compute_metrics(result.positions, scene.positions, scene.fps, sk, lengths, spec)
+    if seq.contact and len(seq.contact) >= 2 and scene.n_characters >= 2:
+        q.update(contact_gap_metrics(result.positions, scene.positions, sk, seq.contact))
     q["interaction_threshold"] = spec.interaction_threshold
     q["contact_threshold"] = spec.contact_threshold
     return q

@@ -16,11 +16,11 @@ import pandas as pd
 from mcmr.io.atomic import atomic_write_text, write_json
 from mcmr.provenance import header_lines, provenance
 from mcmr.report.build import jobs_blas_of, write_report
-from mcmr.report.summary import claims, summary_markdown
+from mcmr.report.summary import acceptance_table, claims, motion_claims, summary_markdown
 from mcmr.report.tables import table_1a, table_1b, table_1c, to_markdown
 from mcmr.sweep import run_sweep
 
-EXPERIMENTS = ("paper_table1", "scale_sweep", "neighbor_sweep", "frames_sweep")
+EXPERIMENTS = ("paper_table1", "scale_sweep", "neighbor_sweep", "frames_sweep", "motion_quality")
 
 
 def reproduce(
@@ -60,6 +60,23 @@ def reproduce(
             ("Table 1c: total time", table_1c),
         ):
             sections.append(f"## {title}\n\n{to_markdown(make(t1))}")
+    if "motion_quality" in experiments:
+        mq = reports["motion_quality"]["frame"]
+        cl = cl + motion_claims(mq)
+        acc = acceptance_table(mq)
+        if not acc.empty:
+            atomic_write_text(
+                out / "motion_quality" / "acceptance.md",
+                "".join(f"<!-- {h} -->\n" for h in header_lines(provenance(command)))
+                + "\n# Acceptance tests of the motion-quality issue, per job\n\n"
+                + to_markdown(acc)
+                + "\n",
+            )
+            sections.append(
+                "## Motion quality: acceptance tests per job "
+                "([motion_quality/acceptance.md](motion_quality/acceptance.md))\n\n"
+                + to_markdown(acc)
+            )
     elapsed = time.perf_counter() - t0
     jobs = "\n".join(
         f"- [{e}]({e}/report.md): "

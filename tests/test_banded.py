@@ -6,12 +6,13 @@ import scipy.sparse as sp
 from helpers import CLASSES, two_sticks
 
 from mcmr.cli import compose_run_config
-from mcmr.energy import linearise_bones
+from mcmr.energy import FrameRows, linearise_bones
 from mcmr.errors import SolverError
 from mcmr.methods import MESH_METHODS, get_method
 from mcmr.pipeline import load_scene, solve
-from mcmr.retarget import SolverConfig, retarget
+from mcmr.solve import SolverConfig, retarget
 from mcmr.solvers.banded import BandedSolver
+from mcmr.solvers.reference import ReferenceSolver
 from mcmr.stiffness import stiffness_weights
 from mcmr.targets import target_lengths
 
@@ -79,9 +80,30 @@ def test_banded_kkt_residual_and_multipliers():
     c = rng.normal(size=3 * m * n)
     s = BandedSolver()
     s.prepare(Q, n, m)
-    x, lam = s.solve(c, lin)
-    np.testing.assert_allclose(lin.H @ x, lin.h, atol=1e-10)
-    np.testing.assert_allclose(Q @ x + lin.H.T @ lam, c, atol=1e-8)
+    sol = s.solve(c, lin)
+    np.testing.assert_allclose(lin.H @ sol.x, lin.h, atol=1e-10)
+    np.testing.assert_allclose(Q @ sol.x + lin.H.T @ sol.lam, c, atol=1e-8)
+    # Extra per-frame rows, a different number in each frame (0 in frame 0): the same KKT
+    # point as the reference solver's full system, to round-off.
+    rows = []
+    for f in range(1, n):
+        for _ in range(f % 3 + 1):
+            a = np.zeros(3 * m)
+            a[rng.integers(0, 3 * m, size=3)] = rng.normal(size=3)
+            rows.append((f, a, float(rng.normal())))
+    extra = FrameRows.from_rows(n, m, rows)
+    got = s.solve(c, lin, extra)
+    ref = ReferenceSolver()
+    ref.prepare(Q)
+    want = ref.solve(c, lin, extra)
+    He, he = extra.sparse()
+    np.testing.assert_allclose(He @ got.x, he, atol=1e-10)
+    np.testing.assert_allclose(got.x, want.x, atol=1e-9)
+    np.testing.assert_allclose(got.lam_extra, want.lam_extra, atol=1e-8)
+    assert not np.allclose(got.x, sol.x, atol=1e-3)  # the rows moved the solution
+    np.testing.assert_allclose(
+        Q @ got.x + lin.H.T @ got.lam + He.T @ got.lam_extra[extra.mask()], c, atol=1e-8
+    )
 
 
 def test_banded_rejects_other_structure_and_singular():

@@ -139,7 +139,8 @@ def test_solution_satisfies_kkt_and_linearised_constraints(tiny):
     H, h = lin.H, lin.h
     solver = ReferenceSolver()
     solver.prepare(Q)
-    x, lam = solver.solve(c, lin)
+    sol = solver.solve(c, lin)
+    x, lam = sol.x, sol.lam
     np.testing.assert_allclose(H @ x, h, atol=1e-10)
     np.testing.assert_allclose(Q @ x + H.T @ lam, c, atol=1e-9)
     assert not np.allclose(x, v)  # the constraints moved it

@@ -113,3 +113,27 @@ def test_metrics_see_the_paper_posture_claims(giant_quality):
     assert giant_quality["srp_wos"]["spine_squash_c0"] < giant_quality["db_ws"]["spine_squash_c0"]
     # SCMR keeps every bone direction: no posture change at all.
     assert giant_quality["scmr"]["pose_dev_stiff_deg"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_scmr_is_the_scaled_reference(giant_quality):
+    # SCMR keeps every bone direction and scales each root's height about the floor: it *is* the
+    # scaled reference the new metrics compare against, so they read zero (ratios one) for it.
+    sc = giant_quality["scmr"]
+    for c in (0, 1):
+        for kind in ("knee", "elbow"):
+            assert sc[f"{kind}_flex_change_mean_deg_c{c}"] == pytest.approx(0.0, abs=1e-6)
+            assert sc[f"{kind}_flex_change_max_deg_c{c}"] == pytest.approx(0.0, abs=1e-6)
+            assert sc[f"{kind}_flexed30_frac_c{c}"] == 0.0
+        for k in ("foot_lift_max", "foot_sink_max", "lowest_joint_lift_max", "disp_max"):
+            assert sc[f"{k}_c{c}"] == pytest.approx(0.0, abs=1e-9), (k, c)
+        assert sc[f"root_height_ratio_c{c}"] == pytest.approx(1.0, abs=1e-9)
+    # The giant's knee flexion is the source's, about 27 deg on average.
+    assert 20 < sc["knee_flex_mean_deg_c0"] < 35
+    # B is unscaled: its feet slide as in the source. The giant's planted feet do slide under
+    # SCMR: its root keeps the source's horizontal path while its legs are twice as long.
+    assert sc["foot_slide_c1"] == pytest.approx(sc["foot_slide_source_c1"], abs=1e-9)
+    assert sc["foot_slide_c0"] > 5 * sc["foot_slide_source_c0"]
+    # DB-WS squats the giant and lifts the partner, which the old metrics did not see.
+    db = giant_quality["db_ws"]
+    assert db["knee_flex_change_mean_deg_c0"] > 30
+    assert db["lowest_joint_lift_max_c1"] > 0.2

@@ -16,7 +16,7 @@ from helpers import mcmr
 from mcmr.report.tables import QUALITY
 
 JOB = ["sequence=high_five", "sequence.stop=40", "solver.morph_steps=3", "method=db_ws"]
-SWEEP = ["target.scales=[2.0,1.0],[0.5,1.0]"]
+SWEEP = ["target.scales=[2.0,1.0],[1.5,1.0]"]
 TOL_M = 1e-9  # positions, metres: the stated tolerance between thread counts and kernels
 SETTINGS = {
     "1-thread": (1, None),

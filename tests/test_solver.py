@@ -6,7 +6,7 @@ from helpers import CLASSES, two_sticks
 from mcmr.energy import linearise_bones, relative_bone_error
 from mcmr.errors import ConfigError, ConvergenceError, SolverError
 from mcmr.methods import MESH_METHODS, get_method
-from mcmr.retarget import SolverConfig, retarget, scmr_retarget
+from mcmr.solve import SolverConfig, retarget, scmr_retarget
 from mcmr.solvers.reference import ReferenceSolver
 from mcmr.stiffness import stiffness_weights
 from mcmr.targets import height_scales, target_lengths

@@ -5,8 +5,8 @@ from helpers import CLASSES, two_sticks
 from mcmr.energy import relative_bone_error
 from mcmr.errors import ConfigError
 from mcmr.methods import get_method
-from mcmr.retarget import SolverConfig, retarget
 from mcmr.scenes import loop_with_reverse
+from mcmr.solve import SolverConfig, retarget
 from mcmr.stiffness import stiffness_weights
 from mcmr.targets import set_bone_lengths, target_lengths
 from mcmr.windowed import blend_windows, window_ranges

@@ -37,6 +37,20 @@ end_effectors: [LeftHand, RightHand, LeftToeBase, RightToeBase, Head_End]
 spine: [Hips, Spine, Spine1, Neck1, Head]
 # Joints checked for foot skating.
 feet: [LeftToeBase, RightToeBase]
+# Planted feet of the source (method=mcmr holds them on the scaled floor): heights in metres
+# above the joint's lowest height in the clip, horizontal speeds in m/s, with hysteresis
+# (mcmr/contacts.py); a stance shorter than min_frames is ignored.
+foot_contact:
+  joints: [LeftFoot, LeftToeBase, RightFoot, RightToeBase]
+  height_on: 0.03
+  height_off: 0.05
+  speed_on: 0.3
+  speed_off: 0.5
+  min_frames: 3
+# Joints whose flexion (angle between the bone into and the bone out of the joint) is measured;
+# each must have exactly one child joint in the kept skeleton.
+knees: [LeftLeg, RightLeg]
+elbows: [LeftForeArm, RightForeArm]
 # Capsule class of every bone (named by its child joint), for inter-character penetration.
 bone_class:
   LeftUpLeg: pelvis

@@ -10,6 +10,7 @@ tol: 1.0e-6              # relative bone-length tolerance at the final step
 max_iter: 100            # linearisations allowed at the final step
 iters_per_step: 1        # linearisations at each intermediate morph step
 backtrack: true          # shorten a linearisation step that raised the bone error
+kkt_tol: 1.0e-5          # the final step must also be stationary (relative KKT residual)
 split_groups: true      # solve characters no mesh edge connects as separate problems
 window: null            # frames per temporal window for long sequences (null: full solve)
 window_overlap: 20      # frames shared by consecutive windows (cross-faded)

@@ -17,14 +17,21 @@ from mcmr.pipeline import OUTPUT_NPZ  # noqa: E402
 
 SCALED_COLOUR = "#2ca02c"  # the scaled character is green, as in the paper's Figure 4
 OTHER_COLOURS = ("#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
-METHOD_ORDER = ("srp_wos", "srp_ws", "db_wos", "db_ws", "scmr")
+METHOD_ORDER = ("srp_wos", "srp_ws", "db_wos", "db_ws", "scmr", "mcmr")
 METHOD_STYLE = {
     "srp_wos": ("SRP-WOS", "#d62728", "o"),
     "srp_ws": ("SRP-WS", "#ff7f0e", "s"),
     "db_wos": ("DB-WOS", "#1f77b4", "^"),
     "db_ws": ("DB-WS", "#2ca02c", "D"),
     "scmr": ("SCMR", "#7f7f7f", "x"),
+    "mcmr": ("MCMR", "#17becf", "*"),
 }
+FLOOR_COLOUR = "0.35"
+
+
+def _order(method: str) -> int:
+    """Position of a method in the figures: the paper's, SCMR, mcmr's, then the rest."""
+    return METHOD_ORDER.index(method) if method in METHOD_ORDER else len(METHOD_ORDER)
 
 
 def _save(fig, path: Path, footer: str) -> None:
@@ -93,8 +100,15 @@ def _draw(ax, pos, parents, character, axis, lim):
     ax.set_yticks([])
 
 
-def figure4(jobs: pd.DataFrame, contact: list[str] | None, path: Path, footer: str) -> bool:
-    """Rows: input, the four methods, SCMR; columns: three frames including the contact frame.
+def figure4(
+    jobs: pd.DataFrame,
+    contact: list[str] | None,
+    path: Path,
+    footer: str,
+    floor: float = 0.0,
+) -> bool:
+    """Rows: input, the four methods, SCMR, mcmr's method; columns: three frames including the
+    contact frame; the floor (height ``floor``, m) as a dark line.
 
     ``jobs``: ok jobs of one sequence and one scale with a ``dir`` column. Returns False (no
     figure) when no job has positions.
@@ -127,7 +141,7 @@ def figure4(jobs: pd.DataFrame, contact: list[str] | None, path: Path, footer: s
         for c, f in enumerate(frames):
             ax = axes[r, c]
             _draw(ax, pos[f], parents, character, axis, lim)
-            ax.axhline(0.0, color="0.8", lw=0.6, zorder=0)
+            ax.axhline(floor, color=FLOOR_COLOUR, lw=0.9, zorder=0)
             if r == 0:
                 ax.set_title(f"frame {f}" + (" (contact)" if f == fc else ""), fontsize=8)
             if c == 0:
@@ -153,7 +167,7 @@ def _legend(ax, size: int) -> None:
 
 def _metric_grid(ok, x: str, xlabel: str, path: Path, footer: str, metrics: dict[str, str]):
     """Rows: sequences; columns: metrics; one line per method against ``x``."""
-    ok = ok.sort_values("method", key=lambda s: s.map(METHOD_ORDER.index))
+    ok = ok.sort_values("method", key=lambda s: s.map(_order))
     seqs = list(dict.fromkeys(ok["sequence"]))
     keys = [k for k in metrics if k in ok]
     fig, axes = plt.subplots(len(seqs), len(keys), figsize=(2.9 * len(keys), 2.5 * len(seqs)))

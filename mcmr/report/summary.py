@@ -266,6 +266,166 @@ def scmr_contact(t1: pd.DataFrame) -> Claim:
     return Claim(claim, paper, measured, verdict, rule)
 
 
+PAPER_METHODS = ("srp_wos", "srp_ws", "db_wos", "db_ws")
+
+
+def _fmt_cases(values: dict, fmt: str) -> str:
+    return ", ".join(f"{s} {sc}x {format(v, fmt)}" for (s, sc), v in values.items())
+
+
+def _per_case(d: pd.DataFrame, col: str) -> dict:
+    """Mean of ``col`` per (sequence, scale of A), NaN-free."""
+    out = {}
+    for (seq, scales), g in d.groupby(["sequence", "scales"]):
+        v = pd.to_numeric(g[col], errors="coerce").dropna() if col in g else pd.Series([])
+        if len(v):
+            out[(seq, scales.split(",")[0])] = float(v.mean())
+    return out
+
+
+def paper_folds_knees(mq: pd.DataFrame) -> Claim:
+    claim = "The paper's energy folds the scaled character's knees (a squatting giant)"
+    paper = "not discussed; Figure 4 shows the green character only at three frames"
+    rule = (
+        "found if DB-WS flexes A's knees more than the source by > 10 deg on average "
+        "(knee_flex_change_mean_deg_c0) on every sequence at 2.0x"
+    )
+    d = _ok(mq, method="db_ws", scales="2,1")
+    ch = _per_case(d, "knee_flex_change_mean_deg_c0")
+    if not ch:
+        return _none(claim, paper, rule)
+    frac = _per_case(d, "knee_flexed30_frac_c0")
+    verdict = "found" if all(v > 10 for v in ch.values()) else "not found"
+    measured = (
+        f"DB-WS knee flexion change of A (deg): {_fmt_cases(ch, '.1f')}; share of samples "
+        f"> 30 deg more than the source: {_fmt_cases(frac, '.2f')}"
+    )
+    others = {m: _per_case(_ok(mq, method=m, scales="2,1"), "knee_flex_change_mean_deg_c0")
+              for m in PAPER_METHODS if m != "db_ws"}  # fmt: skip
+    measured += "; " + "; ".join(f"{m}: {_fmt_cases(v, '.1f')}" for m, v in others.items() if v)
+    return Claim(claim, paper, measured, verdict, rule)
+
+
+def paper_moves_partner(mq: pd.DataFrame) -> Claim:
+    claim = "The paper's methods drag the unscaled partner off the floor (or into it)"
+    paper = "not discussed"
+    rule = (
+        "found if, at 2.0x, the partner's lowest joint rises more than 3 cm above its source's "
+        "(lowest_joint_lift_max_c1) or its planted feet sink more than 1 cm "
+        "(foot_sink_max_c1) with DB-WS on every sequence"
+    )
+    d = _ok(mq, method="db_ws", scales="2,1")
+    lift, sink = _per_case(d, "lowest_joint_lift_max_c1"), _per_case(d, "foot_sink_max_c1")
+    if not lift:
+        return _none(claim, paper, rule)
+    found = all(lift[k] > 0.03 or sink.get(k, 0) > 0.01 for k in lift)
+    measured = (
+        f"DB-WS partner lowest-joint lift max (m): {_fmt_cases(lift, '.2f')}; planted-foot "
+        f"sink max (m): {_fmt_cases(sink, '.2f')}"
+    )
+    return Claim(claim, paper, measured, "found" if found else "not found", rule)
+
+
+ACCEPTANCE = (
+    # key, test, description
+    ("knee", "knee change of A within 10 deg and <= 5% of samples flexed 30 deg more"),
+    ("feet", "planted feet within 2 cm of the floor target"),
+    ("floor", "no joint more than 1 cm below the floor"),
+    ("lift", "the partner's lowest joint never more than 3 cm above its source's"),
+    ("partner", "the partner's mean displacement outside the interaction frames <= 5 cm"),
+    ("slide", "foot slide in a stance <= 1 cm or no more than the source's"),
+    ("contact", "high_five: contacts kept 1.0, hand-gap change at the contact <= 5 cm"),
+    ("capsules", "capsule penetration <= 1 cm"),
+    ("bones", "bones within 1e-6 and converged (stationarity test)"),
+)
+
+
+def _accept(row: pd.Series) -> dict[str, bool]:
+    g = row.get
+
+    def num(k, default=0.0):
+        v = g(k)
+        return default if v is None or (isinstance(v, float) and np.isnan(v)) else float(v)
+
+    slide = all(
+        num(f"foot_slide_c{c}") <= max(0.01, num(f"foot_slide_source_c{c}")) for c in (0, 1)
+    )
+    contact = True
+    if row["sequence"] == "high_five":
+        contact = num("contact_kept") == 1.0 and num("contact_gap_change", 1.0) <= 0.05
+    return {
+        "knee": abs(num("knee_flex_change_mean_deg_c0")) <= 10
+        and num("knee_flexed30_frac_c0") <= 0.05,
+        "feet": all(
+            max(num(f"foot_lift_max_c{c}"), num(f"foot_sink_max_c{c}")) <= 0.02 for c in (0, 1)
+        ),
+        "floor": num("floor_penetration_max") <= 0.01,
+        "lift": num("lowest_joint_lift_max_c1") <= 0.03,
+        "partner": num("disp_mean_outside_c1") <= 0.05,
+        "slide": slide,
+        "contact": contact,
+        "capsules": num("penetration_max") <= 0.01,
+        "bones": num("bone_err_max", 1.0) <= 1e-6 and bool(g("converged")),
+    }
+
+
+def acceptance_table(mq: pd.DataFrame, methods=("db_ws", "mcmr")) -> pd.DataFrame:
+    """Per method, sequence and scale of A: which acceptance test of the motion-quality issue
+    its job passes (True/False), and how many."""
+    rows = []
+    for m in methods:
+        for _, row in _ok(mq, method=m).iterrows():
+            a = _accept(row)
+            rows.append(
+                {
+                    "method": m,
+                    "sequence": row["sequence"],
+                    "scale of A": row["scales"].split(",")[0],
+                    **a,
+                    "passed": f"{sum(a.values())}/{len(a)}",
+                }  # fmt: skip
+            )
+    return pd.DataFrame(rows)
+
+
+def mcmr_keeps_motion(mq: pd.DataFrame) -> Claim:
+    claim = "mcmr's method keeps the motion an animator would keep (beyond the paper)"
+    paper = "-"
+    rule = (
+        "each case (sequence x scale of A) passes the tests "
+        + "; ".join(f"{k}: {t}" for k, t in ACCEPTANCE)
+        + ". reproduced if every case passes every test, partly if mcmr passes more tests than "
+        "DB-WS in every case"
+    )
+    t = acceptance_table(mq)
+    if t.empty or "mcmr" not in set(t["method"]):
+        return _none(claim, paper, rule)
+    keys = [k for k, _ in ACCEPTANCE]
+    parts, all_ok, better = [], True, True
+    for (seq, sc), g in t.groupby(["sequence", "scale of A"]):
+        own = g[g.method == "mcmr"]
+        base = g[g.method == "db_ws"]
+        if own.empty:
+            continue
+        r = own.iloc[0]
+        failed = [k for k in keys if not r[k]]
+        n_own = len(keys) - len(failed)
+        n_base = int(base.iloc[0][keys].sum()) if len(base) else 0
+        all_ok &= not failed
+        better &= n_own > n_base
+        parts.append(
+            f"{seq} {sc}x: {n_own}/{len(keys)} (DB-WS {n_base})"
+            + (f", fails {', '.join(failed)}" if failed else "")
+        )
+    verdict = "reproduced" if all_ok else "partly reproduced" if better else "not reproduced"
+    return Claim(claim, paper, "; ".join(parts), verdict, rule)
+
+
+def motion_claims(mq: pd.DataFrame) -> list[Claim]:
+    """The claims of the motion_quality experiment."""
+    return [paper_folds_knees(mq), paper_moves_partner(mq), mcmr_keeps_motion(mq)]
+
+
 def claims(table1_jobs: pd.DataFrame) -> list[Claim]:
     """Every claim, evaluated on the jobs of the ``paper_table1`` experiment."""
     return [

@@ -25,6 +25,21 @@ QUALITY = {
     "foot_skate": "foot skate (m/s)",
     "jerk_ratio": "jerk ratio",
     "bone_err_max": "bone error max (rel.)",
+    # Against the scaled reference (SCMR): what the metrics above miss. A, B = characters 0, 1.
+    "knee_flex_change_mean_deg_c0": "knee flex change, A (deg)",
+    "knee_flexed30_frac_c0": "knees flexed >30 deg more, A",
+    "foot_lift_max_c0": "planted foot lift max, A (m)",
+    "foot_lift_max_c1": "planted foot lift max, B (m)",
+    "foot_sink_max_c1": "planted foot sink max, B (m)",
+    "lowest_joint_lift_max_c1": "lowest joint lift max, B (m)",
+    "root_height_ratio_c0": "root height / scaled source, A",
+    "root_height_ratio_c1": "root height / scaled source, B",
+    "disp_mean_outside_c1": "displacement outside interaction, B (m)",
+    "foot_slide_c0": "foot slide in stance, A (m)",
+    "foot_slide_c1": "foot slide in stance, B (m)",
+    "laplacian_energy_scaled": "Laplacian energy, scaled targets (m^2)",
+    "contact_gap_change": "hand-gap change at the contact (m)",
+    "kkt_residual": "KKT residual (rel.)",
 }
 MESH_METHODS = ("srp_wos", "srp_ws", "db_wos", "db_ws")
 LABELS = {"srp_wos": "SRP-WOS", "srp_ws": "SRP-WS", "db_wos": "DB-WOS", "db_ws": "DB-WS"}

@@ -17,9 +17,10 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from mcmr.energy import BoneLinearisation
+from mcmr.energy import BoneLinearisation, FrameRows
 from mcmr.errors import SolverError
-from mcmr.solvers.base import RESIDUAL_TOL
+from mcmr.solvers.base import RESIDUAL_TOL, KKTSolution
+from mcmr.solvers.frames import frame_bases
 
 MAX_FRAME_OFFSET = 2
 
@@ -71,23 +72,20 @@ class BandedSolver:
                 ab[top : top + rows, off:, q] = blk[:, :rows, q].T
         return ab.reshape(u + 1, n * k)
 
-    def reduce(self, lin: BoneLinearisation):
-        """Eliminate each frame's constraints.
-
-        Returns (Y, N, R, ab): per frame H_i^T = [Y_i N_i] [R_i; 0], and ``ab`` the reduced
-        Hessian N^T Q N in LAPACK upper band storage.
-        """
+    def bases(self, lin: BoneLinearisation, extra: FrameRows | None = None):
+        """Per-frame QR of the constraint rows (:func:`mcmr.solvers.frames.frame_bases`)."""
         if self.Q is None:
             raise SolverError("solver used before prepare()")
-        n = self.n
-        Hb = lin.frame_blocks()  # (n, B, s)
-        B = Hb.shape[1]
-        k = self.s - B
-        Qf, Rf = np.linalg.qr(np.swapaxes(Hb, 1, 2), mode="complete")
-        Y, N, R = Qf[:, :, :B], Qf[:, :, B:], Rf[:, :B, :]
-        if (np.abs(np.diagonal(R, axis1=1, axis2=2)) < 1e-12).any():
-            raise SolverError("the bone constraints of a frame are linearly dependent")
-        N = np.ascontiguousarray(N)
+        return frame_bases(lin, extra)
+
+    def reduce(self, lin: BoneLinearisation, extra: FrameRows | None = None):
+        """Eliminate each frame's constraints.
+
+        Returns (Y, N, R, ab): the bases of :meth:`bases`, and ``ab`` the reduced Hessian
+        N^T Q N in LAPACK upper band storage (padded columns get a unit diagonal).
+        """
+        Y, R, N, pad = self.bases(lin, extra)
+        n, k = self.n, N.shape[2]
         Nt = np.ascontiguousarray(np.swapaxes(N, 1, 2))
         QN = np.empty_like(N)
         for a in range(3):  # Q has no cross-axis terms: one (m x m) product per axis
@@ -95,14 +93,22 @@ class BandedSolver:
         blocks = [Nt @ QN]
         for off in range(1, MAX_FRAME_OFFSET + 1):
             blocks.append((Nt[: n - off] * self.offd[off - 1, : n - off, None, :]) @ N[off:])
-        return Y, N, R, self._band(blocks, k)
+        ab = self._band(blocks, k)
+        if pad.any():
+            ab[-1, pad.ravel()] = 1.0
+        return Y, N, R, ab
 
-    def solve(self, c: np.ndarray, lin: BoneLinearisation) -> tuple[np.ndarray, np.ndarray]:
+    def solve(
+        self, c: np.ndarray, lin: BoneLinearisation, extra: FrameRows | None = None
+    ) -> KKTSolution:
         n, s = self.n, self.s
-        Y, N, R, ab = self.reduce(lin)
-        B, k = R.shape[1], N.shape[2]
-        h = np.broadcast_to(lin.lengths, (n, B))[..., None]
-        xp = np.einsum("nij,nj->ni", Y, np.linalg.solve(np.swapaxes(R, 1, 2), h)[..., 0])
+        Y, N, R, ab = self.reduce(lin, extra)
+        k = N.shape[2]
+        B = lin.u.shape[1]
+        h = np.broadcast_to(lin.lengths, (n, B))
+        if extra is not None and extra.A.shape[1]:
+            h = np.concatenate([h, extra.r], axis=1)
+        xp = np.einsum("nij,nj->ni", Y, np.linalg.solve(np.swapaxes(R, 1, 2), h[..., None])[..., 0])
         try:
             cf = sla.cholesky_banded(ab, lower=False, check_finite=False)
         except np.linalg.LinAlgError:
@@ -121,4 +127,4 @@ class BandedSolver:
         rel = np.linalg.norm(resid) / max(np.linalg.norm(c), 1e-300)
         if not np.isfinite(rel) or rel > RESIDUAL_TOL:
             raise SolverError(f"the banded solve has relative residual {rel:.2e}")
-        return x, lam.ravel()
+        return KKTSolution(x, lam[:, :B].ravel(), lam[:, B:])

@@ -11,9 +11,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from mcmr.energy import BoneLinearisation
+from mcmr.energy import BoneLinearisation, FrameRows
 from mcmr.errors import SolverError
-from mcmr.solvers.base import RESIDUAL_TOL
+from mcmr.solvers.base import RESIDUAL_TOL, KKTSolution
 
 
 class ReferenceSolver:
@@ -25,10 +25,16 @@ class ReferenceSolver:
     def prepare(self, Q: sp.csc_matrix, n_frames: int = 0, n_joints: int = 0) -> None:
         self.Q = Q.tocsc()
 
-    def solve(self, c: np.ndarray, lin: BoneLinearisation) -> tuple[np.ndarray, np.ndarray]:
+    def solve(
+        self, c: np.ndarray, lin: BoneLinearisation, extra: FrameRows | None = None
+    ) -> KKTSolution:
         if self.Q is None:
             raise SolverError("solver used before prepare()")
         H, h = lin.H, lin.h
+        n_bone_rows = H.shape[0]
+        if extra is not None and extra.total:
+            He, he = extra.sparse()
+            H, h = sp.vstack([H, He], format="csr"), np.concatenate([h, he])
         N = self.Q.shape[0]
         K = sp.bmat([[self.Q, H.T], [H, None]], format="csc")
         rhs = np.concatenate([c, h])
@@ -42,7 +48,12 @@ class ReferenceSolver:
                     f"character pinned and every joint in a mesh?"
                 ) from None
         check_residual(K, z, rhs)
-        return z[:N], z[N:]
+        lam = z[N:]
+        if extra is None:
+            return KKTSolution(z[:N], lam, np.zeros((lin.u.shape[0], 0)))
+        lam_extra = np.zeros(extra.r.shape)
+        lam_extra[extra.mask()] = lam[n_bone_rows:]
+        return KKTSolution(z[:N], lam[:n_bone_rows], lam_extra)
 
 
 def check_residual(K: sp.spmatrix, z: np.ndarray, rhs: np.ndarray) -> None:

@@ -1,0 +1,17 @@
+# mcmr's own method: the paper's DB-WS (distance-based mesh, stiffness) plus what an animator
+# needs kept (docs/method.md, "mcmr's method"). Each part is its own switch.
+defaults:
+  - override /stiffness@_global_.stiffness: even_limbs  # knees and elbows as other limb joints
+
+name: mcmr
+label: MCMR
+mesh: knn
+stiffness: true
+laplacian: scaled_previous  # paper | scaled | scaled_previous: edges inside a character grow with it
+cross_scale: one      # one | mean: factor of edges between characters (scaled only)
+contacts: true        # planted source feet held on the scaled floor, without sliding
+floor: true           # no joint below the floor (inequality)
+collisions: true      # no capsule of one character inside another's (inequality)
+slide_weight: 1000.0  # weight of the no-sliding term of planted feet
+interaction_contacts: true  # end effectors touching in the source keep their source offset
+interaction_weight: 10.0

@@ -1,0 +1,168 @@
+"""The public entry point: :func:`retarget` a scene with a method."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from mcmr.contacts import FootContactSpec, source_contacts
+from mcmr.conventions import FLOOR_HEIGHT
+from mcmr.energy import relative_bone_error
+from mcmr.errors import ConfigError, ConvergenceError
+from mcmr.mesh import build_meshes
+from mcmr.methods import Method
+from mcmr.scene import Scene
+from mcmr.solve.baseline import base_stats, scmr_retarget
+from mcmr.solve.optimizer import VIOLATION_TOL
+from mcmr.solve.problem import SceneExtras
+from mcmr.solve.result import RetargetResult
+from mcmr.solve.settings import SolverConfig
+from mcmr.solve.strategies import solve_scene, solve_windowed
+
+
+def contact_pairs(scene: Scene, end_effectors: Sequence[str], threshold: float) -> np.ndarray:
+    """(K, 3) (frame, joint a, joint b): end effectors of different characters closer than
+    ``threshold`` (m) in the source, a < b."""
+    eff = np.flatnonzero(np.isin(np.asarray(scene.joint_names), list(end_effectors)))
+    a, b = np.triu_indices(len(eff), 1)
+    a, b = eff[a], eff[b]
+    cross = scene.character[a] != scene.character[b]
+    a, b = a[cross], b[cross]
+    d = np.linalg.norm(scene.positions[:, a] - scene.positions[:, b], axis=-1)
+    f, k = np.nonzero(d < threshold)
+    return np.stack([f, a[k], b[k]], axis=1).astype(np.int64)
+
+
+def scene_extras(
+    scene: Scene,
+    method: Method,
+    foot_contact: FootContactSpec | None = None,
+    capsule_radius: np.ndarray | None = None,
+    end_effectors: Sequence[str] = (),
+    contact_threshold: float = 0.2,
+) -> SceneExtras:
+    """The planted source feet, capsule radii and source contacts that ``method``'s parts need.
+
+    Raises ConfigError when the method needs what the skeleton config does not give.
+    """
+    planted = None
+    if method.contacts:
+        names = list(foot_contact.joints) if foot_contact else []
+        if not names:
+            raise ConfigError(
+                f"method {method.name!r} holds planted feet (method.contacts) but "
+                f"skeleton.foot_contact.joints is empty: name the foot joints"
+            )
+        joints = np.flatnonzero(np.isin(np.asarray(scene.joint_names), names))
+        missing = sorted(set(names) - {scene.joint_names[j] for j in joints})
+        if missing:
+            raise ConfigError(f"skeleton.foot_contact.joints: no joint {missing[0]!r} in the scene")
+        planted = np.zeros((scene.n_frames, scene.n_joints), dtype=bool)
+        planted[:, joints] = source_contacts(scene.positions, joints, scene.fps, foot_contact)
+    if method.collisions and capsule_radius is None:
+        raise ConfigError(
+            f"method {method.name!r} keeps characters apart (method.collisions) but no capsule "
+            f"radius is given for the bones (skeleton.bone_class and metrics.capsule_radius)"
+        )
+    pairs = None
+    if method.interaction_contacts:
+        if not end_effectors:
+            raise ConfigError(
+                f"method {method.name!r} keeps contacts (method.interaction_contacts) but "
+                f"skeleton.end_effectors is empty"
+            )
+        pairs = contact_pairs(scene, end_effectors, contact_threshold)
+    return SceneExtras(planted, capsule_radius if method.collisions else None, pairs)
+
+
+def retarget(
+    scene: Scene,
+    lengths: np.ndarray,
+    method: Method,
+    stiffness: np.ndarray | None = None,
+    solver: SolverConfig | None = None,
+    n_neighbors: int = 12,
+    floor_height: float = FLOOR_HEIGHT,
+    raise_on_failure: bool = True,
+    foot_contact: FootContactSpec | None = None,
+    capsule_radius: np.ndarray | None = None,
+    end_effectors: Sequence[str] = (),
+    contact_threshold: float = 0.2,
+) -> RetargetResult:
+    """Retarget ``scene`` to the target bone ``lengths`` (B,) with ``method``.
+
+    Args:
+        stiffness: (m, 3) per-joint, per-axis weights (ignored unless ``method.stiffness``).
+        solver: solver settings (defaults: the paper's).
+        n_neighbors: N of the distance-based mesh.
+        raise_on_failure: raise :class:`ConvergenceError` when the tolerance is not reached
+            (otherwise return the result with ``stats['converged'] = False``).
+        foot_contact: which joints are feet and the planted thresholds (``method.contacts``).
+        capsule_radius: (B,) bone capsule radii at scale 1, metres (``method.collisions``).
+        end_effectors, contact_threshold: joints whose source contacts between characters
+            (closer than the threshold, m) are kept (``method.interaction_contacts``).
+
+    Raises:
+        SolverError: singular system or divergence. ConvergenceError: see above.
+    """
+    cfg = solver or SolverConfig()
+    lengths = np.asarray(lengths, dtype=np.float64)
+    if lengths.shape != (len(scene.bones),) or not np.all(lengths > 0):
+        raise ConfigError(
+            f"target lengths must be {len(scene.bones)} positive values, got shape {lengths.shape}"
+        )
+    if method.is_baseline:
+        return scmr_retarget(scene, lengths, floor_height)
+    n, m = scene.n_frames, scene.n_joints
+    extras = scene_extras(
+        scene, method, foot_contact, capsule_radius, end_effectors, contact_threshold
+    )
+
+    t0 = time.perf_counter()
+    meshes, _ = build_meshes(scene.positions, method.mesh, n_neighbors)
+    t_pre = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    S = stiffness if (method.stiffness and stiffness is not None) else np.ones((m, 3))
+    if S.shape != (m, 3):
+        raise ConfigError(f"stiffness weights must be ({m}, 3), got {S.shape}")
+    args = (scene, meshes, lengths, S, method, cfg, floor_height, extras)
+    if cfg.window and n > cfg.window:
+        sol, extra = solve_windowed(*args)
+    else:
+        sol, extra = solve_scene(*args), {}
+    t_ret = time.perf_counter() - t0
+    ok = sol.bone_err < cfg.tol and sol.kkt < cfg.kkt_tol and sol.violation < VIOLATION_TOL
+    if extra:  # windows: blending re-projects the bones; stationarity is each window's
+        ok = sol.bone_err < cfg.tol
+    stats = base_stats(scene, t_pre, t_ret, sol.iterations, sol.bone_err, ok)
+    stats.update(
+        mean_connections=meshes.mean_connections,
+        solver=sol.solver,
+        morph_steps=cfg.morph_steps,
+        independent_groups=sol.groups,
+        kkt_residual=sol.kkt,
+        constraint_violation=sol.violation,
+        active_rows=sol.active_rows,
+        planted_frames=int(extras.planted.sum()) if extras.planted is not None else 0,
+        **extra,
+        step_bone_err=[float(e) for e in sol.step_errors],
+    )
+    if not ok and raise_on_failure:
+        err = relative_bone_error(sol.x, scene.bones, lengths)
+        f, b = np.unravel_index(int(np.argmax(err)), err.shape)
+        child = scene.bones[b, 0]
+        where = (
+            f"worst bone {scene.joint_names[child]!r} of character "
+            f"{scene.characters[scene.character[child]].name!r} at frame {f}"
+        )
+        raise ConvergenceError(
+            f"the outer iteration did not converge after {cfg.max_iter} iterations at the final "
+            f"step: relative bone error {sol.bone_err:.3g} (tol {cfg.tol:g}; {where}), KKT "
+            f"residual {sol.kkt:.3g} (solver.kkt_tol {cfg.kkt_tol:g}), contact/floor/collision "
+            f"violation {sol.violation:.3g} m (raise solver.max_iter? contradictory contacts?)",
+            stats,
+        )
+    return RetargetResult(sol.x, stats, meshes)

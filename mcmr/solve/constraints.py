@@ -1,0 +1,215 @@
+"""Hard per-frame constraints beside the bone lengths: planted feet (equalities), the floor and
+non-penetration between characters (inequalities, by an active set inside the outer loop).
+
+Each constraint gives, at the current iterate, rows ``a . x_i = r`` over one frame's unknowns
+(:class:`RowBlock`); the optimiser stacks every constraint's rows into the solver's per-frame
+null space and hands each constraint the multipliers of its own rows back. Sign convention:
+``Q x - c + A^T lam = 0``; a row written as ``a . x >= r`` that holds the solution (the energy
+would cross it) has ``lam < 0``; one with ``lam > 0`` is released.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mcmr.conventions import UP_AXIS
+from mcmr.energy import FrameRows
+from mcmr.geometry import segment_closest
+from mcmr.scene import Scene
+from mcmr.solve.terms import StepContext
+
+RELEASE_EPS = 1e-9
+"""A multiplier above this releases an inequality row (it pushes the solution into it)."""
+
+
+@dataclass
+class RowBlock:
+    """Rows of one constraint: ``A[r] . x_{frames[r]} = rhs[r]`` (A over one frame, (R, 3m))."""
+
+    frames: np.ndarray
+    A: np.ndarray
+    rhs: np.ndarray
+
+    @staticmethod
+    def empty(m: int) -> RowBlock:
+        return RowBlock(np.zeros(0, dtype=np.int64), np.zeros((0, 3 * m)), np.zeros(0))
+
+
+def stack_rows(n: int, m: int, blocks: list[RowBlock]) -> tuple[FrameRows, list[tuple]]:
+    """All blocks as one :class:`FrameRows`, and each block's (frame, slot) of its rows."""
+    frames = np.concatenate([b.frames for b in blocks]) if blocks else np.zeros(0, np.int64)
+    count = np.bincount(frames, minlength=n).astype(np.int64)
+    E = int(count.max()) if len(frames) else 0
+    A, r = np.zeros((n, E, 3 * m)), np.zeros((n, E))
+    order = np.argsort(frames, kind="stable")
+    slot = np.empty(len(frames), dtype=np.int64)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    slot[order] = np.arange(len(frames)) - start[frames[order]]
+    rows = np.concatenate([b.A for b in blocks]) if blocks else np.zeros((0, 3 * m))
+    rhs = np.concatenate([b.rhs for b in blocks]) if blocks else np.zeros(0)
+    A[frames, slot], r[frames, slot] = rows, rhs
+    where, k = [], 0
+    for b in blocks:
+        where.append((frames[k : k + len(b.frames)], slot[k : k + len(b.frames)]))
+        k += len(b.frames)
+    return FrameRows(A, r, count), where
+
+
+class Constraint:
+    """Rows at the current iterate; ``release`` takes their multipliers (inequalities)."""
+
+    name = "constraint"
+    couples_characters = False
+
+    def rows(self, x: np.ndarray, ctx: StepContext) -> RowBlock:
+        raise NotImplementedError
+
+    def release(self, lam: np.ndarray) -> None:
+        """Multipliers of the rows last returned by :meth:`rows` (same order)."""
+
+    def violation(self, x: np.ndarray, ctx: StepContext) -> float:
+        """Largest violation at ``x`` (n, m, 3), metres (0 if satisfied)."""
+        raise NotImplementedError
+
+
+def _unit_rows(m: int, joints: np.ndarray, axis: int) -> np.ndarray:
+    A = np.zeros((len(joints), 3 * m))
+    A[np.arange(len(joints)), 3 * joints + axis] = 1.0
+    return A
+
+
+class ContactConstraint(Constraint):
+    """A planted foot joint's height is the source's, scaled about the floor with its character
+    (the step's factor): ``y = floor + s_c (y_src - floor)``, never below the floor."""
+
+    name = "contacts"
+
+    def __init__(self, scene: Scene, planted: np.ndarray, floor: float) -> None:
+        self.f, self.j = np.nonzero(planted)  # planted: (n, m) over stacked joints
+        self.src_h = scene.positions[self.f, self.j, UP_AXIS]
+        self.char = scene.character[self.j]
+        self.floor = floor
+        self.A = _unit_rows(scene.n_joints, self.j, UP_AXIS)
+
+    def targets(self, ctx: StepContext) -> np.ndarray:
+        h = self.floor + ctx.scale[self.char] * (self.src_h - self.floor)
+        return np.maximum(h, self.floor)
+
+    def rows(self, x, ctx):
+        return RowBlock(self.f, self.A, self.targets(ctx))
+
+    def violation(self, x, ctx):
+        if not len(self.f):
+            return 0.0
+        return float(np.abs(x[self.f, self.j, UP_AXIS] - self.targets(ctx)).max())
+
+
+class FloorConstraint(Constraint):
+    """No joint below the floor: ``y >= floor``, rows for the active (frame, joint) pairs.
+
+    A pair becomes active when the iterate puts it below the floor and stays active until its
+    multiplier releases it. Pairs that a contact already fixes are left out (their target is
+    never below the floor).
+    """
+
+    name = "floor"
+
+    def __init__(self, n: int, m: int, floor: float, skip: np.ndarray | None = None) -> None:
+        self.active = np.zeros((n, m), dtype=bool)
+        self.skip = np.zeros((n, m), dtype=bool) if skip is None else skip
+        self.floor, self.m = floor, m
+        self._last = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+
+    def rows(self, x, ctx):
+        self.active |= (x[..., UP_AXIS] < self.floor - 1e-9) & ~self.skip
+        f, j = np.nonzero(self.active)
+        self._last = (f, j)
+        return RowBlock(f, _unit_rows(self.m, j, UP_AXIS), np.full(len(f), self.floor))
+
+    def release(self, lam):
+        f, j = self._last
+        out = lam > RELEASE_EPS
+        self.active[f[out], j[out]] = False
+
+    def violation(self, x, ctx):
+        return float(max(0.0, (self.floor - x[..., UP_AXIS]).max()))
+
+
+class CollisionConstraint(Constraint):
+    """Capsules (one per bone, radius scaled with its character) of different characters do
+    not overlap: ``n . (p - q) >= r_a + r_b`` at the closest points p, q of the two axes, with
+    n, p's and q's bone parameters fixed at the iterate (re-linearised every iteration).
+    """
+
+    name = "collisions"
+    couples_characters = True
+
+    def __init__(self, scene: Scene, radius: np.ndarray) -> None:
+        bc = scene.bone_character
+        self.ia, self.ib = np.nonzero(bc[:, None] < bc[None, :])  # bone pairs across characters
+        self.bones, self.radius, self.bc = scene.bones, radius, bc
+        self.m = scene.n_joints
+        self.active = np.zeros((scene.n_frames, len(self.ia)), dtype=bool)
+        self._last = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+
+    def _geometry(self, x: np.ndarray, ctx: StepContext):
+        b = self.bones
+        a0, a1 = x[:, b[self.ia, 0]], x[:, b[self.ia, 1]]
+        b0, b1 = x[:, b[self.ib, 0]], x[:, b[self.ib, 1]]
+        s, t, d = segment_closest(a0, a1, b0, b1)
+        rr = (
+            self.radius[self.ia] * ctx.scale[self.bc[self.ia]]
+            + self.radius[self.ib] * ctx.scale[self.bc[self.ib]]
+        )
+        return (a0, a1, b0, b1), s, t, d, rr
+
+    def rows(self, x, ctx):
+        if not len(self.ia):
+            return RowBlock.empty(self.m)
+        (a0, a1, b0, b1), s, t, d, rr = self._geometry(x, ctx)
+        self.active |= d < rr
+        f, k = np.nonzero(self.active)
+        self._last = (f, k)
+        if not len(f):
+            return RowBlock.empty(self.m)
+        s, t = s[f, k], t[f, k]
+        p = a0[f, k] + s[:, None] * (a1[f, k] - a0[f, k])
+        q = b0[f, k] + t[:, None] * (b1[f, k] - b0[f, k])
+        nrm = p - q
+        ln = np.linalg.norm(nrm, axis=-1, keepdims=True)
+        # Coincident axes have no normal: push along the line between the two bones' midpoints.
+        mid = 0.5 * (a0[f, k] + a1[f, k] - b0[f, k] - b1[f, k])
+        nrm = np.where(ln > 1e-9, nrm / np.maximum(ln, 1e-300), mid)
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-300)
+        A = np.zeros((len(f), 3 * self.m))
+        b = self.bones
+        r = np.arange(len(f))
+        for joint, coef in (
+            (b[self.ia[k], 0], 1 - s),
+            (b[self.ia[k], 1], s),
+            (b[self.ib[k], 0], -(1 - t)),
+            (b[self.ib[k], 1], -t),
+        ):
+            for a in range(3):
+                np.add.at(A, (r, 3 * joint + a), coef * nrm[:, a])
+        # Pairs of adjacent bones whose closest points are their shared joint give one row
+        # twice: keep one (they share its multiplier).
+        key = np.concatenate([f[:, None], np.round(A, 6), np.round(rr[k], 6)[:, None]], axis=1)
+        _, first, self._inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        self._inverse = self._inverse.ravel()
+        return RowBlock(f[first], A[first], rr[k][first])
+
+    def release(self, lam):
+        f, k = self._last
+        if not len(f):
+            return
+        out = lam[self._inverse] > RELEASE_EPS
+        self.active[f[out], k[out]] = False
+
+    def violation(self, x, ctx):
+        if not len(self.ia):
+            return 0.0
+        *_, d, rr = self._geometry(x, ctx)
+        return float(max(0.0, (rr - d).max()))

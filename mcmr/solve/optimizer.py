@@ -1,0 +1,109 @@
+"""The outer iteration: k morph steps, each a sequence of linearised solves.
+
+Per linearisation the bone lengths are linearised at the iterate, every constraint gives its
+rows at the iterate, the linear solver solves the equality-constrained QP, inequality
+constraints take their multipliers back (active set), and a step that raised the bone error is
+shortened (backtracking). The final step stops when the bones are within ``tol``, every
+constraint is met to ``VIOLATION_TOL`` and the iterate is stationary (relative KKT residual on
+the exact constraints below ``kkt_tol``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mcmr.energy import linearise_bones, relative_bone_error
+from mcmr.errors import SolverError
+from mcmr.solve.constraints import stack_rows
+from mcmr.solve.problem import Problem
+from mcmr.solve.result import Solution
+from mcmr.solve.settings import DIVERGENCE_ERR, SolverConfig
+from mcmr.solve.terms import StepContext
+from mcmr.solvers import make_solver
+from mcmr.solvers.frames import frame_bases
+
+VIOLATION_TOL = 1e-4
+"""Contact, floor and collision constraints must hold to this (metres) at the final step."""
+
+
+def kkt_residual(problem: Problem, x: np.ndarray, c: np.ndarray, ctx: StepContext) -> float:
+    """Relative KKT residual at ``x`` (n, m, 3): the part of the energy gradient Q x - c outside
+    the span of the exact gradients of the active constraints (bones, contacts, floor,
+    collisions), frame by frame, over max(|c|, |Q x|)."""
+    sc = problem.scene
+    n, m = sc.n_frames, sc.n_joints
+    xf = x.ravel()
+    Qx = problem.Q @ xf
+    g = (Qx - c).reshape(n, 3 * m)
+    extra, _ = stack_rows(n, m, [con.rows(x, ctx) for con in problem.constraints])
+    Y, _, _, _ = frame_bases(linearise_bones(x, sc.bones, ctx.lengths), extra)
+    r = g - np.einsum("nij,nj->ni", Y, np.einsum("nij,ni->nj", Y, g))
+    return float(np.linalg.norm(r) / max(np.linalg.norm(c), np.linalg.norm(Qx), 1e-300))
+
+
+def _backtrack(x, xn, err, prev, bones, lengths, min_step: float = 1.0 / 16):
+    """Halve the step x -> xn while the bone error is above the previous iterate's.
+
+    The linearised iteration ignores the constraints' curvature and can oscillate (shrinking a
+    character to 0.5x on real data: bone error stuck at 0.07-0.25); a shorter step from the
+    previous iterate restores convergence. Used only when the error grew, so iterations whose
+    error falls are untouched.
+    """
+    a = 1.0
+    xt = xn
+    while err > prev and a > min_step:
+        a /= 2
+        xt = x + a * (xn - x)
+        err = float(relative_bone_error(xt, bones, lengths).max())
+    return xt, err
+
+
+def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
+    """Run the morph steps on one connected problem."""
+    sc = problem.scene
+    n, m = sc.n_frames, sc.n_joints
+    linear = make_solver(cfg.kind)
+    linear.prepare(problem.Q, n, m)
+    x = sc.positions.copy()
+    iters, err, rows = 0, float("inf"), 0
+    step_errors = np.zeros(cfg.morph_steps)
+    for s in range(1, cfg.morph_steps + 1):
+        ctx = problem.context(s, cfg.morph_steps)
+        c = problem.rhs(ctx, x)
+        budget = cfg.max_iter if ctx.last else cfg.iters_per_step
+        prev = float("inf")
+        for _ in range(budget):
+            blocks = [con.rows(x, ctx) for con in problem.constraints]
+            extra, where = stack_rows(n, m, blocks)
+            sol = linear.solve(c, linearise_bones(x, sc.bones, ctx.lengths), extra)
+            for con, (f, e) in zip(problem.constraints, where, strict=True):
+                con.release(sol.lam_extra[f, e])
+            rows = extra.total
+            xn = sol.x.reshape(n, m, 3)
+            iters += 1
+            err = float(relative_bone_error(xn, sc.bones, ctx.lengths).max())
+            if cfg.backtrack and err > prev:
+                xn, err = _backtrack(x, xn, err, prev, sc.bones, ctx.lengths)
+            x, prev = xn, err
+            if not np.isfinite(err) or err > DIVERGENCE_ERR:
+                raise SolverError(
+                    f"the outer iteration diverged at morph step {s}/{cfg.morph_steps}, "
+                    f"iteration {iters}: relative bone error {err:.3g}"
+                )
+            if ctx.last and err < cfg.tol and _stationary(problem, x, c, ctx, cfg):
+                break
+        step_errors[s - 1] = err
+    viol = _violation(problem, x, ctx)
+    kkt = kkt_residual(problem, x, c, ctx)
+    return Solution(x, iters, err, kkt, viol, step_errors, rows, linear.name)
+
+
+def _violation(problem: Problem, x: np.ndarray, ctx: StepContext) -> float:
+    return max((con.violation(x, ctx) for con in problem.constraints), default=0.0)
+
+
+def _stationary(problem, x, c, ctx, cfg: SolverConfig) -> bool:
+    """Constraints met and the KKT residual small (checked only once the bones are)."""
+    if _violation(problem, x, ctx) >= VIOLATION_TOL:
+        return False
+    return kkt_residual(problem, x, c, ctx) < cfg.kkt_tol

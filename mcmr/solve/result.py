@@ -1,0 +1,66 @@
+"""Typed results of a retargeting run and of one solved problem."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mcmr.mesh import InteractionMeshes
+
+
+@dataclass
+class RetargetResult:
+    """Output of a retargeting run.
+
+    Attributes:
+        positions: (n, m, 3) retargeted positions, metres.
+        stats: flat diagnostics (times in seconds, iterations, bone error, convergence).
+        meshes: the interaction meshes used (None for the baseline).
+    """
+
+    positions: np.ndarray
+    stats: dict = field(default_factory=dict)
+    meshes: InteractionMeshes | None = None
+
+
+@dataclass
+class Solution:
+    """One problem (a group of characters, or a window) solved by the outer iteration.
+
+    Attributes:
+        x: (n, m, 3) positions, metres.
+        iterations: linearisations over all morph steps.
+        bone_err: largest relative bone error at the end.
+        kkt: relative KKT residual on the exact constraints at the end (stationarity test).
+        violation: largest violation of the contact, floor and collision constraints (m).
+        step_errors: (k,) largest relative bone error after each morph step.
+        active_rows: contact, floor and collision rows active at the end.
+        solver: name of the linear solver.
+        groups: independent problems solved (1 for one group).
+    """
+
+    x: np.ndarray
+    iterations: int
+    bone_err: float
+    kkt: float
+    violation: float
+    step_errors: np.ndarray
+    active_rows: int
+    solver: str
+    groups: int = 1
+
+    @staticmethod
+    def combine(parts: list[Solution], x: np.ndarray) -> Solution:
+        """Several groups' solutions as one (worst error, most iterations)."""
+        return Solution(
+            x,
+            max(p.iterations for p in parts),
+            max(p.bone_err for p in parts),
+            max(p.kkt for p in parts),
+            max(p.violation for p in parts),
+            np.max([p.step_errors for p in parts], axis=0),
+            sum(p.active_rows for p in parts),
+            parts[0].solver,
+            sum(p.groups for p in parts),
+        )

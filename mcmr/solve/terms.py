@@ -1,0 +1,210 @@
+"""Energy terms of the space-time problem: each a weighted least-squares term with a fixed
+operator and weights and a target that may change per morph step.
+
+A term is ``1/2 (A x - t)^T diag(w) (A x - t)``; the optimiser sums their normal matrices once
+(the Hessian Q) and their right-hand sides ``A^T W t`` per step, never naming a term. Each term
+says whether it couples characters (so that splitting a scene into independent groups of
+characters stays exact).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from mcmr.conventions import GROUND_AXES
+from mcmr.energy import (
+    QuadraticTerm,
+    flat_index,
+    joint_selector,
+    laplacian_operator,
+    second_difference_operator,
+)
+from mcmr.mesh import InteractionMeshes, laplacian_weights
+from mcmr.scene import Scene
+
+
+@dataclass(frozen=True)
+class StepContext:
+    """What a morph step asks for.
+
+    Attributes:
+        step: 1..n_steps; frac = step / n_steps.
+        lengths: (B,) bone lengths of this step, metres.
+        scale: (C,) each character's size factor at this step (1 at the source).
+        roots: (n, C, 3) root targets of this step (height scaled about the floor).
+        final_scale: (C,) each character's size factor at the last step.
+    """
+
+    step: int
+    n_steps: int
+    lengths: np.ndarray
+    scale: np.ndarray
+    roots: np.ndarray
+    final_scale: np.ndarray
+
+    @property
+    def frac(self) -> float:
+        return self.step / self.n_steps
+
+    @property
+    def last(self) -> bool:
+        return self.step == self.n_steps
+
+
+class Term:
+    """An energy term: fixed ``quad`` (operator, weights) and a per-step target."""
+
+    name: str = "term"
+    couples_characters: bool = False
+    quad: QuadraticTerm
+
+    def target(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
+        """The target at morph step ``ctx`` given the previous step's result ``x`` (n, m, 3)."""
+        return self.quad.target
+
+    def rhs(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
+        return self.quad.A.T @ (self.quad.w * self.target(ctx, x))
+
+
+class LaplacianTerm(Term):
+    """Stiffness-weighted Laplacian deformation on the interaction meshes.
+
+    Targets (``mode``), all with the weights of the source's meshes:
+
+    - 'source': the source's Laplacian coordinates (the paper's Eq. 3).
+    - 'previous_step': measured on the previous morph step's result (mcmr's default for the
+      paper's methods; docs/method.md).
+    - 'scaled': the source's, with each edge inside character c scaled by c's size factor at
+      the step, and edges between characters by ``cross`` ('one': unscaled; 'mean': the mean
+      of the two factors).
+    - 'scaled_previous': the previous step's result, each edge scaled by the growth of its
+      character(s) since that step (the same ``cross`` rule on the ratios): as consistent
+      with the bones as 'scaled', and as gradual as 'previous_step'.
+    """
+
+    name = "laplacian"
+    couples_characters = True
+
+    def __init__(
+        self, scene: Scene, meshes: InteractionMeshes, S: np.ndarray, mode: str, cross: str
+    ) -> None:
+        n, m = scene.n_frames, scene.n_joints
+        V = scene.positions
+        self.L = laplacian_operator(meshes, V)
+        self.source_target = self.L @ V.ravel()
+        self.quad = QuadraticTerm("laplacian", self.L, np.tile(S.ravel(), n), self.source_target)
+        self.source = V
+        self.mode, self.cross = mode, cross
+        self.n_characters = scene.n_characters
+        if mode in ("scaled", "scaled_previous"):
+            fr = np.concatenate([np.full(len(e), i) for i, e in enumerate(meshes.edges)])
+            e = np.concatenate(meshes.edges)
+            w = np.concatenate([laplacian_weights(V[i], ed) for i, ed in enumerate(meshes.edges)])
+            self._fr, self._j, self._k, self._w = fr, e[:, 0], e[:, 1], w
+            self._row = fr * m + e[:, 0]
+            self._cj, self._ck = scene.character[e[:, 0]], scene.character[e[:, 1]]
+            self._size = n * m
+
+    def _edge_factors(self, factor: np.ndarray) -> np.ndarray:
+        cross = 1.0 if self.cross == "one" else 0.5 * (factor[self._cj] + factor[self._ck])
+        return np.where(self._cj == self._ck, factor[self._cj], cross)
+
+    def scaled_target(self, X: np.ndarray, factor: np.ndarray) -> np.ndarray:
+        """Laplacian coordinates of positions X (n, m, 3) with edges scaled by ``factor`` (C,)."""
+        f = self._w * self._edge_factors(factor)
+        d = f[:, None] * (X[self._fr, self._j] - X[self._fr, self._k])
+        out = np.stack([np.bincount(self._row, d[:, a], self._size) for a in range(3)], 1)
+        return out.ravel()
+
+    def target(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
+        if self.mode == "scaled":
+            return self.scaled_target(self.source, ctx.scale)
+        if self.mode == "scaled_previous":
+            prev = 1.0 + (ctx.step - 1) / ctx.n_steps * (ctx.final_scale - 1.0)
+            base = self.source if ctx.step == 1 else x
+            return self.scaled_target(base, ctx.scale / prev)
+        if self.mode == "previous_step" and ctx.step > 1:
+            return self.L @ x.ravel()
+        return self.source_target
+
+
+class AccelerationTerm(Term):
+    """Second differences of every joint: absolute (target 0) or relative to the source's."""
+
+    name = "acceleration"
+
+    def __init__(self, scene: Scene, w_acc: float, relative: bool, dt: float | None) -> None:
+        n, m = scene.n_frames, scene.n_joints
+        D = second_difference_operator(n, m, dt)
+        t = D @ scene.positions.ravel() if relative else np.zeros(D.shape[0])
+        self.quad = QuadraticTerm("acceleration", D, np.full(D.shape[0], w_acc), t)
+
+
+class PinTerm(Term):
+    """Soft pull of every root toward its height-scaled source trajectory (the step's)."""
+
+    name = "pin"
+
+    def __init__(self, scene: Scene, weight: float) -> None:
+        P = joint_selector(scene.roots, scene.n_frames, scene.n_joints)
+        self.quad = QuadraticTerm(
+            "pin", P, np.full(P.shape[0], weight), P @ scene.positions.ravel()
+        )
+
+    def target(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
+        return ctx.roots.ravel()
+
+
+class SlideTerm(Term):
+    """Planted feet do not slide: horizontal frame-to-frame motion of a foot joint within a
+    stance (consecutive planted frames), target 0. Couples frames one apart, joint by joint and
+    axis by axis (diagonal blocks), as the banded solver needs."""
+
+    name = "slide"
+
+    def __init__(self, scene: Scene, joints: np.ndarray, planted: np.ndarray, w: float) -> None:
+        n, m = scene.n_frames, scene.n_joints
+        both = planted[:-1] & planted[1:]  # (n-1, J): frames i and i+1 of one stance
+        f, j = np.nonzero(both)
+        rows, cols, vals = [], [], []
+        r = 0
+        for a in GROUND_AXES:
+            k = np.arange(len(f))
+            rows += [r + k, r + k]
+            cols += [flat_index(f + 1, joints[j], a, m), flat_index(f, joints[j], a, m)]
+            vals += [np.ones(len(f)), -np.ones(len(f))]
+            r += len(f)
+        A = sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(r, 3 * m * n),
+        )
+        self.quad = QuadraticTerm("slide", A, np.full(r, w), np.zeros(r))
+
+
+class InteractionTerm(Term):
+    """End effectors of different characters in contact in the source (closer than the
+    contact threshold) keep their source offset: ``x_a - x_b -> v_a - v_b`` per axis, on
+    those frames. Within one frame, axis by axis: the banded structure is kept."""
+
+    name = "interaction"
+    couples_characters = True
+
+    def __init__(self, scene: Scene, pairs: np.ndarray, w: float) -> None:
+        n, m = scene.n_frames, scene.n_joints
+        f, a, b = pairs[:, 0], pairs[:, 1], pairs[:, 2]
+        K = len(f)
+        rows = np.arange(3 * K)
+        fa = np.repeat(f, 3)
+        ax = np.tile(np.arange(3), K)
+        ca = flat_index(fa, np.repeat(a, 3), ax, m)
+        cb = flat_index(fa, np.repeat(b, 3), ax, m)
+        A = sp.csr_matrix(
+            (np.r_[np.ones(3 * K), -np.ones(3 * K)], (np.r_[rows, rows], np.r_[ca, cb])),
+            shape=(3 * K, 3 * m * n),
+        )
+        V = scene.positions
+        t = (V[f, a] - V[f, b]).ravel()
+        self.quad = QuadraticTerm("interaction", A, np.full(3 * K, w), t)

@@ -1,0 +1,54 @@
+"""Per-frame bases of the constraint rows: the null space every frame-wise solve works in.
+
+The bone rows of frame i and its extra rows (contacts, floor, collisions) involve frame i's
+unknowns only, so one QR per frame, ``H_i^T = [Y_i N_i] [R_i; 0]``, gives a particular solution
+(through Y_i, R_i) and the free directions N_i.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mcmr.energy import BoneLinearisation, FrameRows
+from mcmr.errors import SolverError
+
+
+def frame_bases(lin: BoneLinearisation, extra: FrameRows | None = None):
+    """Per frame, a QR of the frame's constraint rows: bone rows, then its extra rows.
+
+    Returns (Y, R, N, pad): H_i^T = [Y_i N_i] [R_i; 0]. Frames with fewer extra rows than
+    the most are padded so that every frame has the same shapes: Y (n, s, B+E) and R
+    (n, B+E, B+E) with zero columns and an identity past the frame's rows; N (n, s, k),
+    k = s - B, with zero columns past k - E_i, which ``pad`` (n, k) marks.
+    """
+    Hb = lin.frame_blocks()  # (n, B, s)
+    n, B, s = Hb.shape
+    E = 0 if extra is None else extra.A.shape[1]
+    k = s - B
+    counts = np.zeros(n, dtype=np.int64) if extra is None else extra.count
+    if E == 0:  # the paper's problem: one batched QR
+        Qf, Rf = np.linalg.qr(np.swapaxes(Hb, 1, 2), mode="complete")
+        Y, N, R = Qf[:, :, :B], np.ascontiguousarray(Qf[:, :, B:]), Rf[:, :B, :]
+    else:
+        Y, N = np.zeros((n, s, B + E)), np.zeros((n, s, k))
+        R = np.broadcast_to(np.eye(B + E), (n, B + E, B + E)).copy()
+        for e in np.unique(counts):
+            fr = np.flatnonzero(counts == e)
+            if B + e >= s:
+                raise SolverError(
+                    f"frame {fr[0]} has {B + e} constraint rows for {s} unknowns: no freedom"
+                )
+            H = np.concatenate([Hb[fr], extra.A[fr, :e]], axis=1)
+            Qf, Rf = np.linalg.qr(np.swapaxes(H, 1, 2), mode="complete")
+            Y[fr, :, : B + e], R[fr, : B + e, : B + e] = Qf[:, :, : B + e], Rf[:, : B + e]
+            N[fr, :, : s - B - e] = Qf[:, :, B + e :]
+    small = np.abs(np.diagonal(R, axis1=1, axis2=2)) < 1e-12
+    if small.any():
+        f, row = np.argwhere(small)[0]
+        what = "bone" if row < B else "contact/floor/collision"
+        raise SolverError(
+            f"the constraints of frame {f} are linearly dependent (a {what} row, "
+            f"{row} of {B + int(counts[f])})"
+        )
+    pad = np.arange(k)[None, :] >= (k - counts)[:, None]
+    return Y, R, N, pad
