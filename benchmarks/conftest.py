@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from mcmr.cli import compose_run_config
+from mcmr.compose import compose_run_config
 from mcmr.pipeline import load_scene
 
 SEQUENCES = ("high_five", "handshake")

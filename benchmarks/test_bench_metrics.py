@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from mcmr.cli import compose_run_config
+from mcmr.compose import compose_run_config
 from mcmr.pipeline import load_scene, quality_metrics, solve
 
 

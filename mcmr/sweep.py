@@ -38,7 +38,7 @@ def check_overrides(overrides: list[str]) -> None:
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
 
-    from mcmr.cli import conf_dir
+    from mcmr.compose import conf_dir
 
     args = [a for a in overrides if not a.startswith("-")]
     try:
@@ -74,7 +74,7 @@ def expand_jobs(overrides: list[str]) -> tuple[DictConfig, list[list[str]]]:
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
 
-    from mcmr.cli import conf_dir
+    from mcmr.compose import conf_dir
 
     try:
         parsed = OverridesParser.create().parse_overrides(list(overrides))
@@ -145,7 +145,7 @@ def run_sweep(
 
     from hydra import compose, initialize_config_dir
 
-    from mcmr.cli import conf_dir
+    from mcmr.compose import conf_dir
 
     scenes: dict[str, object] = {}
     summary = SweepSummary()

@@ -5,7 +5,7 @@ import pytest
 import scipy.sparse as sp
 from helpers import CLASSES, two_sticks
 
-from mcmr.cli import compose_run_config
+from mcmr.compose import compose_run_config
 from mcmr.energy import FrameRows, linearise_bones
 from mcmr.errors import SolverError
 from mcmr.methods import MESH_METHODS, get_method

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from helpers import two_sticks
 
-from mcmr.cli import compose_run_config
+from mcmr.compose import compose_run_config
 from mcmr.contacts import FootContactSpec, planted, stances
 from mcmr.errors import ConfigError
 from mcmr.mesh import build_meshes

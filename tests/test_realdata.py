@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from mcmr.cli import compose_run_config
+from mcmr.compose import compose_run_config
 from mcmr.energy import relative_bone_error
 from mcmr.methods import MESH_METHODS, METHODS
 from mcmr.pipeline import load_scene, solve

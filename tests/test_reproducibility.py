@@ -92,7 +92,7 @@ def test_thread_counts_and_kernels_agree_to_tolerance(runs):
 
 
 def test_blas_threads_config_is_checked():
-    from mcmr.cli import compose_run_config
+    from mcmr.compose import compose_run_config
     from mcmr.errors import ConfigError
 
     with pytest.raises(ConfigError, match="blas_threads must be >= 1, got 0"):

@@ -46,7 +46,7 @@ def load_jobs(sweep_dirs: list[Path]) -> pd.DataFrame:
 
 def _contact(sequence: str) -> list[str] | None:
     try:
-        from mcmr.cli import compose_run_config
+        from mcmr.compose import compose_run_config
 
         return compose_run_config(f"sequence={sequence}").sequence.contact
     except Exception:  # noqa: BLE001 - an unknown sequence just has no contact frame
