@@ -125,6 +125,7 @@ class MethodConfig:
     slide_weight: float = 1000.0
     interaction_contacts: bool = False
     interaction_weight: float = 10.0
+    pin_weight: float | None = None
 
     def validate(self) -> None:
         if self.mesh not in (*MESH_KINDS, "none"):
@@ -147,6 +148,7 @@ class MethodConfig:
             self.slide_weight,
             self.interaction_contacts,
             self.interaction_weight,
+            self.pin_weight,
         )
 
 

@@ -31,6 +31,7 @@ class Method:
         slide_weight: weight of the no-sliding term of planted feet (per-frame differences, m).
         interaction_contacts: end effectors of different characters in contact in the source
             keep their source offset (a soft term of weight ``interaction_weight``).
+        pin_weight: the root pin's weight for this method (None: ``solver.pin_weight``).
     """
 
     name: str
@@ -45,6 +46,7 @@ class Method:
     slide_weight: float = 1000.0
     interaction_contacts: bool = False
     interaction_weight: float = 10.0
+    pin_weight: float | None = None
 
     def __post_init__(self) -> None:
         if self.laplacian not in LAPLACIAN_KINDS:
@@ -55,6 +57,8 @@ class Method:
             raise ConfigError(
                 f"method.cross_scale must be one of {CROSS_SCALES}, got {self.cross_scale!r}"
             )
+        if self.pin_weight is not None and not (0 < self.pin_weight < float("inf")):
+            raise ConfigError(f"method.pin_weight must be null or > 0, got {self.pin_weight!r}")
         for key in ("slide_weight", "interaction_weight"):
             v = getattr(self, key)
             if not (v >= 0 and v < float("inf")):
@@ -69,11 +73,6 @@ class Method:
         """The paper's formulation: none of mcmr's own parts switched on."""
         own = (self.contacts, self.floor, self.collisions, self.interaction_contacts)
         return self.laplacian == "paper" and not any(own)
-
-    @property
-    def couples_characters(self) -> bool:
-        """True if a part besides the mesh couples characters (no splitting into groups)."""
-        return self.collisions or self.interaction_contacts
 
 
 METHODS: dict[str, Method] = {

@@ -6,3 +6,4 @@ defaults:
 name: db_ws_interaction
 label: DB-WS+interaction
 interaction_contacts: true
+interaction_weight: 100.0

@@ -1,7 +1,7 @@
 # mcmr's own method: the paper's DB-WS (distance-based mesh, stiffness) plus what an animator
 # needs kept (docs/method.md, "mcmr's method"). Each part is its own switch.
 defaults:
-  - override /stiffness@_global_.stiffness: even_limbs  # knees and elbows as other limb joints
+  - override /stiffness@_global_.stiffness: firm_limbs  # knees and elbows not loose
 
 name: mcmr
 label: MCMR
@@ -14,4 +14,5 @@ floor: true           # no joint below the floor (inequality)
 collisions: true      # no capsule of one character inside another's (inequality)
 slide_weight: 1000.0  # weight of the no-sliding term of planted feet
 interaction_contacts: true  # end effectors touching in the source keep their source offset
-interaction_weight: 10.0
+interaction_weight: 100.0
+pin_weight: 0.1       # roots held closer to their (height-scaled) source paths than solver's 0.01

@@ -114,7 +114,7 @@ def build_problem(
     terms: list[Term] = [
         LaplacianTerm(scene, meshes, S, mode, method.cross_scale),
         AccelerationTerm(scene, cfg.w_acc, cfg.acceleration == "relative", dt),
-        PinTerm(scene, cfg.pin_weight),
+        PinTerm(scene, cfg.pin_weight if method.pin_weight is None else method.pin_weight),
     ]
     constraints: list[Constraint] = []
     planted = extras.planted if method.contacts else None

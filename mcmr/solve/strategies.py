@@ -26,10 +26,15 @@ def solve_scene(
     floor_height: float,
     extras: SceneExtras,
 ) -> Solution:
-    """Solve a scene, group by independent group of characters."""
-    everyone = [np.arange(scene.n_characters)]
-    coupled = method.couples_characters and scene.n_characters > 1
-    groups = character_groups(scene, meshes) if cfg.split_groups and not coupled else everyone
+    """Solve a scene, group by independent group of characters.
+
+    Characters that no mesh edge connects are solved apart unless a term or constraint of the
+    problem couples characters in another way (collisions, source contacts)."""
+    whole = build_problem(scene, meshes, lengths, S, method, cfg, floor_height, extras)
+    coupled = any(p.couples_characters for p in (*whole.terms, *whole.constraints))
+    groups = character_groups(scene, meshes) if cfg.split_groups and not coupled else []
+    if len(groups) <= 1:
+        return solve_problem(whole, cfg)
     x = np.empty_like(scene.positions)
     parts = []
     for group in groups:

@@ -3,8 +3,8 @@ operator and weights and a target that may change per morph step.
 
 A term is ``1/2 (A x - t)^T diag(w) (A x - t)``; the optimiser sums their normal matrices once
 (the Hessian Q) and their right-hand sides ``A^T W t`` per step, never naming a term. Each term
-says whether it couples characters (so that splitting a scene into independent groups of
-characters stays exact).
+says whether it couples characters other than through the interaction mesh's edges (which the
+group split reads itself), so that splitting a scene into independent groups stays exact.
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ class LaplacianTerm(Term):
     """
 
     name = "laplacian"
-    couples_characters = True
+    couples_characters = False  # only through the mesh edges: the group split reads those
 
     def __init__(
         self, scene: Scene, meshes: InteractionMeshes, S: np.ndarray, mode: str, cross: str
