@@ -13,6 +13,8 @@ REAL_FILES = (
     "cmu_cgspeed_mb2010/19_01.bvh",
     "cmu_cgspeed_mb2010/20_11.bvh",
     "cmu_cgspeed_mb2010/21_11.bvh",
+    "cmu_cgspeed_mb2010/22_20.bvh",
+    "cmu_cgspeed_mb2010/23_20.bvh",
 )
 REPO = Path(__file__).resolve().parent
 

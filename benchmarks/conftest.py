@@ -7,7 +7,7 @@ import pytest
 from mcmr.compose import compose_run_config
 from mcmr.pipeline import load_scene
 
-SEQUENCES = ("high_five", "handshake")
+SEQUENCES = ("high_five", "handshake", "threat")
 
 
 def compose_run(conf_dir, data_dir, *overrides):

@@ -15,7 +15,6 @@ from omegaconf.errors import OmegaConfBaseException
 
 from mcmr.contacts import FootContactSpec
 from mcmr.errors import ConfigError
-from mcmr.mesh import MESH_KINDS
 from mcmr.methods import Method
 from mcmr.metrics import MetricsSpec
 from mcmr.solve.settings import SolverConfig
@@ -109,47 +108,8 @@ class StiffnessConfig:
     )
 
 
-@dataclass
-class MethodConfig:
-    """A method (``conf/method/*.yaml``); the fields are :class:`mcmr.methods.Method`'s."""
-
-    name: str = "db_ws"
-    label: str = "DB-WS"
-    mesh: str = "knn"
-    stiffness: bool = True
-    laplacian: str = "paper"
-    cross_scale: str = "one"
-    contacts: bool = False
-    floor: bool = False
-    collisions: bool = False
-    slide_weight: float = 1000.0
-    interaction_contacts: bool = False
-    interaction_weight: float = 10.0
-    pin_weight: float | None = None
-
-    def validate(self) -> None:
-        if self.mesh not in (*MESH_KINDS, "none"):
-            raise ConfigError(
-                f"method.mesh must be one of {(*MESH_KINDS, 'none')}, got {self.mesh!r}"
-            )
-        self.to_method()
-
-    def to_method(self) -> Method:
-        return Method(
-            self.name,
-            self.mesh,
-            self.stiffness,
-            self.label,
-            self.laplacian,
-            self.cross_scale,
-            self.contacts,
-            self.floor,
-            self.collisions,
-            self.slide_weight,
-            self.interaction_contacts,
-            self.interaction_weight,
-            self.pin_weight,
-        )
+MethodConfig = Method
+"""A method (``conf/method/*.yaml``): :class:`mcmr.methods.Method` is its own schema."""
 
 
 @dataclass
@@ -239,6 +199,6 @@ def parse_run_config(cfg: DictConfig | dict) -> RunConfig:
         key = getattr(e, "full_key", None)
         msg = str(e).splitlines()[0]
         raise ConfigError(f"config key {key!r}: {msg}" if key else f"config: {msg}") from None
-    for part in (run, run.sequence, run.skeleton, run.mesh, run.method, run.metrics, run.timing):
+    for part in (run, run.sequence, run.skeleton, run.mesh, run.metrics, run.timing):
         part.validate()
     return run

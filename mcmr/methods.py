@@ -7,16 +7,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from mcmr.errors import ConfigError
+from mcmr.mesh import MESH_KINDS
 
 LAPLACIAN_KINDS = ("paper", "scaled", "scaled_previous")
 CROSS_SCALES = ("one", "mean")
 
 
-@dataclass(frozen=True)
+@dataclass
 class Method:
     """A method: which interaction mesh, whether joint stiffness is used, and mcmr's own parts.
 
+    Also the config schema of ``conf/method/*.yaml`` (values checked on construction).
+
     Attributes:
+        name, label: the method's key and its label in tables and figures.
         mesh: 'delaunay', 'knn' or 'none' (the SCMR baseline, no interaction mesh).
         stiffness: stiffness-weighted Laplacian.
         laplacian: 'paper' (targets as ``solver.laplacian_target`` says), 'scaled'
@@ -34,10 +38,10 @@ class Method:
         pin_weight: the root pin's weight for this method (None: ``solver.pin_weight``).
     """
 
-    name: str
-    mesh: str
-    stiffness: bool
-    label: str
+    name: str = "db_ws"
+    mesh: str = "knn"
+    stiffness: bool = True
+    label: str = "DB-WS"
     laplacian: str = "paper"
     cross_scale: str = "one"
     contacts: bool = False
@@ -49,6 +53,10 @@ class Method:
     pin_weight: float | None = None
 
     def __post_init__(self) -> None:
+        if self.mesh not in (*MESH_KINDS, "none"):
+            raise ConfigError(
+                f"method.mesh must be one of {(*MESH_KINDS, 'none')}, got {self.mesh!r}"
+            )
         if self.laplacian not in LAPLACIAN_KINDS:
             raise ConfigError(
                 f"method.laplacian must be one of {LAPLACIAN_KINDS}, got {self.laplacian!r}"

@@ -74,7 +74,7 @@ def load_scene(seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None) 
 def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
     """Retarget ``scene`` as ``run`` says. Returns the result and the target bone lengths."""
     lengths = target_lengths(scene, run.target.scales, run.target.bone_lengths)
-    method = run.method.to_method()
+    method = run.method
     S = stiffness_weights(
         scene.joint_names,
         run.skeleton.stiffness,

@@ -174,3 +174,23 @@ def test_non_converging_solve_is_reported(bad_data, tmp_path):
     st = json.loads((out / "status.json").read_text())
     assert st["error_type"] == "ConvergenceError" and st["stats"]["converged"] is False
     assert st["stats"]["bone_err_max"] > 1e-6
+
+
+@pytest.mark.parametrize(
+    "overrides, needles",
+    [
+        (["skeleton.foot_contact.joints=[]"], [r"skeleton\.foot_contact\.joints is empty"]),
+        (["skeleton.foot_contact.joints=[LeftHeel]"], ["no joint 'LeftHeel'"]),
+        (["skeleton.foot_contact.height_off=0.01"], [r"skeleton\.foot_contact\.height_off"]),
+        (["skeleton.foot_contact.speed_on=-1"], [r"skeleton\.foot_contact\.speed_on"]),
+        (["method.slide_weight=-1"], [r"method\.slide_weight"]),
+        (["method.laplacian=bigger"], [r"method\.laplacian must be one of"]),
+        (["~skeleton.bone_class.LeftLeg"], ["bone 'LeftLeg' has no capsule class"]),
+        (["solver.kkt_tol=0"], [r"solver\.kkt_tol"]),
+        (["solver.max_iter=1"], ["did not converge", "worst bone '", "at frame"]),
+    ],
+)
+def test_mcmr_method_bad_input(bad_data, tmp_path, overrides, needles):
+    out = tmp_path / "out"
+    r = _run(bad_data, out, "method=mcmr", "target.scales=[2.0,1.0]", *overrides)
+    _assert_clean_failure(r, out, *needles)

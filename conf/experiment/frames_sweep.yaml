@@ -9,6 +9,6 @@ hydra:
     dir: outputs/${experiment_name}/${now:%Y-%m-%d_%H-%M-%S}
   sweeper:
     params:
-      sequence: high_five
+      sequence: high_five,threat
       method: db_wos,db_ws
       sequence.loop_to: 250,500,1000,2000

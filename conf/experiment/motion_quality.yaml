@@ -9,6 +9,6 @@ hydra:
     dir: outputs/${experiment_name}/${now:%Y-%m-%d_%H-%M-%S}
   sweeper:
     params:
-      sequence: high_five,handshake
+      sequence: high_five,handshake,threat
       target.scales: "[2.0,1.0],[0.5,1.0]"
       method: srp_wos,srp_ws,db_wos,db_ws,scmr,mcmr,mcmr_cross_mean,db_ws_scaled,db_ws_contacts,db_ws_floor,db_ws_collisions,db_ws_interaction

@@ -8,6 +8,6 @@ hydra:
     dir: outputs/${experiment_name}/${now:%Y-%m-%d_%H-%M-%S}
   sweeper:
     params:
-      sequence: high_five,handshake
+      sequence: high_five,handshake,threat
       method: db_wos,db_ws
       mesh.n_neighbors: range(4,21)

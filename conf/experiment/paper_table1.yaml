@@ -12,5 +12,5 @@ hydra:
     dir: outputs/${experiment_name}/${now:%Y-%m-%d_%H-%M-%S}
   sweeper:
     params:
-      sequence: high_five,handshake
+      sequence: high_five,handshake,threat
       method: srp_wos,srp_ws,db_wos,db_ws,scmr

@@ -69,6 +69,18 @@ MANIFEST: tuple[DataFile, ...] = (
         177897,
         copy_sha256="99afb552558aff124574f4b1193b5e155883b05370b5fde67e5e57a0ccd00c16",
     ),
+    DataFile(
+        "cmu_cgspeed_mb2010/22_20.bvh",
+        f"{_UPSTREAM}/1eb6cbdd0db2ae3f8ae76c8f39c9282b90ebe635/cmuconvert-mb2-20-29/22/22_20.bvh",
+        291274,
+        copy_sha256="e24e2c1a41e6de5d26b8febe0ab723ed60a923e4b43233df9f290b9691a1bfeb",
+    ),
+    DataFile(
+        "cmu_cgspeed_mb2010/23_20.bvh",
+        f"{_UPSTREAM}/62ac0fb0ec43cff2bf66426928f4fa6682d4bbdc/023/23_20.bvh",
+        292512,
+        copy_sha256="02da200426abaf04243fa052e772476eeabaa3e44341afddb48aac02af50a125",
+    ),
 )
 
 

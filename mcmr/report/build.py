@@ -120,6 +120,7 @@ def write_report(
         sections.append(f"## {title}\n\n{to_markdown(t)}")
     footer = (
         f"{prov['command']} | commit {prov['commit'][:12]} | {prov['date']} | {prov['machine']}"
+        f" | BLAS {prov['jobs_blas_threads']}"
     )
     figs = write_figures(df, out, footer)
     files += figs

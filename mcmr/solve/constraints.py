@@ -23,6 +23,32 @@ from mcmr.solve.terms import StepContext
 RELEASE_EPS = 1e-9
 """A multiplier above this releases an inequality row (it pushes the solution into it)."""
 
+PARALLEL_COS = 0.999
+"""Rows of one frame closer than this in direction (cosine) count as one constraint."""
+
+
+def _distinct_rows(frames: np.ndarray, A: np.ndarray, rhs: np.ndarray):
+    """Per frame, the rows to keep (most demanding first) among nearly parallel ones, and for
+    every row the index (into the kept rows) of the row that stands for it."""
+    unit = A / np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-300)
+    order = np.lexsort((-rhs, frames))
+    keep: list[int] = []
+    owner = np.empty(len(frames), dtype=np.int64)
+    start = 0
+    for i in order:
+        if keep and frames[keep[-1]] != frames[i]:
+            start = len(keep)
+        hit = -1
+        for q in range(start, len(keep)):
+            if unit[keep[q]] @ unit[i] > PARALLEL_COS:
+                hit = q
+                break
+        if hit < 0:
+            keep.append(int(i))
+            hit = len(keep) - 1
+        owner[i] = hit
+    return np.asarray(keep, dtype=np.int64), owner
+
 
 @dataclass
 class RowBlock:
@@ -194,12 +220,13 @@ class CollisionConstraint(Constraint):
         ):
             for a in range(3):
                 np.add.at(A, (r, 3 * joint + a), coef * nrm[:, a])
-        # Pairs of adjacent bones whose closest points are their shared joint give one row
-        # twice: keep one (they share its multiplier).
-        key = np.concatenate([f[:, None], np.round(A, 6), np.round(rr[k], 6)[:, None]], axis=1)
-        _, first, self._inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-        self._inverse = self._inverse.ravel()
-        return RowBlock(f[first], A[first], rr[k][first])
+        # Pairs of adjacent bones whose closest points sit at their shared joint give (nearly)
+        # the same row with different radii: keep, per frame, the most demanding of rows that
+        # are parallel to within PARALLEL_COS (they share its multiplier).
+        rhs = rr[k]
+        keep, owner = _distinct_rows(f, A, rhs)
+        self._inverse = owner
+        return RowBlock(f[keep], A[keep], rhs[keep])
 
     def release(self, lam):
         f, k = self._last
