@@ -24,8 +24,48 @@ from mcmr.threads import DEFAULT_BLAS_THREADS
 
 @dataclass
 class CharacterFile:
+    """One character's file, with optional per-character overrides of the sequence's loading.
+
+    Attributes:
+        name, file: the character and its motion file (``.bvh``, or ``.amc`` with its ``.asf``;
+            relative to the data directory).
+        drop_first_frame, unit, source_fps: None: the sequence's (``source_fps``: the file's
+            own frame rate, see :class:`mcmr.io.motion_file.LoadOptions`). E.g. an AMC file has
+            no T-pose row, so beside cgspeed BVH files (``drop_first_frame: true``) it needs
+            ``drop_first_frame: false`` for the frame ranges to line up.
+        rename, attach: joint renaming, and joints merged into a coincident non-parent joint
+            (see ``LoadOptions``); e.g. the CMU ASF bone names to the cgspeed names and the
+            clavicle starts merged into the neck base (:mod:`mcmr.io.asf`).
+    """
+
     name: str = "?"
     file: str = "?"
+    drop_first_frame: bool | None = None
+    unit: float | None = None
+    source_fps: float | None = None
+    rename: dict[str, str] | None = None
+    attach: dict[str, str] | None = None
+
+    def validate(self) -> None:
+        for key in ("unit", "source_fps"):
+            v = getattr(self, key)
+            if v is not None and not v > 0:
+                raise ConfigError(f"sequence.characters[{self.name}].{key} must be > 0, got {v}")
+
+    def load_options(self, base: Any) -> Any:
+        """``base`` (a :class:`~mcmr.io.motion_file.LoadOptions`) with this file's overrides."""
+        import dataclasses
+
+        over: dict[str, Any] = {
+            k: getattr(self, k)
+            for k in ("drop_first_frame", "unit", "source_fps")
+            if getattr(self, k) is not None
+        }
+        if self.rename is not None:
+            over["rename"] = dict(self.rename)
+        if self.attach is not None:
+            over["attach"] = dict(self.attach)
+        return dataclasses.replace(base, **over)
 
 
 @dataclass
@@ -54,6 +94,8 @@ class SequenceConfig:
             raise ConfigError(f"sequence.loop_to must be null or >= 2 frames, got {self.loop_to}")
         if len(self.characters) < 1:
             raise ConfigError(f"sequence.characters of {self.name!r} is empty")
+        for c in self.characters:
+            c.validate()
         if self.unit <= 0:
             raise ConfigError(f"sequence.unit must be > 0, got {self.unit}")
         if self.fps is not None and self.fps <= 0:

@@ -17,6 +17,16 @@ class BvhError(McmrError):
         self.line = line
 
 
+class AsfAmcError(McmrError):
+    """An ASF skeleton or AMC motion file cannot be read. The message names the file and line."""
+
+    def __init__(self, path: str, line: int | None, message: str) -> None:
+        where = f"{path}:{line}" if line is not None else str(path)
+        super().__init__(f"{where}: {message}")
+        self.path = path
+        self.line = line
+
+
 class DataError(McmrError):
     """A data file is missing, corrupt, or a fetch failed."""
 

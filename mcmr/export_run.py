@@ -9,10 +9,9 @@ from omegaconf import OmegaConf
 
 from mcmr.config import RunConfig, parse_run_config
 from mcmr.errors import DataError
-from mcmr.io.bvh import read_bvh
 from mcmr.io.data import locate
 from mcmr.io.export import write_bvh, write_positions_csv
-from mcmr.io.motion_file import SourceFrames, source_frames
+from mcmr.io.motion_file import SourceFrames, read_motion_data, source_frames
 from mcmr.pipeline import OUTPUT_NPZ, RUN_CONFIG, joint_selection, load_options
 from mcmr.scenes import ping_pong_indices
 
@@ -37,7 +36,8 @@ def character_sources(run: RunConfig, z: dict) -> list[SourceFrames]:
     out = []
     for c, ch in enumerate(run.sequence.characters):
         path = locate(ch.file, run.data_dir)
-        src = source_frames(read_bvh(path), opts, sel)
+        own = ch.load_options(opts)
+        src = source_frames(read_motion_data(path, own), own, sel)
         if run.sequence.loop_to is not None:
             idx = ping_pong_indices(src.joint_frames.shape[0], run.sequence.loop_to)
             from mcmr.motion import Motion

@@ -19,7 +19,7 @@ from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig
 from mcmr.errors import ConfigError, ValidationError
 from mcmr.io.atomic import atomic_write, atomic_write_text, write_json
 from mcmr.io.data import locate
-from mcmr.io.motion_file import LoadOptions, load_bvh_motion
+from mcmr.io.motion_file import LoadOptions, load_motion
 from mcmr.joints import JointSelection
 from mcmr.metrics import Skeletons, compute_metrics, contact_gap_metrics
 from mcmr.scene import Character, Scene, make_scene
@@ -60,7 +60,7 @@ def load_scene(seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None) 
     """Read every character file of ``seq`` (relative to the data directory) into a scene."""
     opts, sel = load_options(seq), joint_selection(skel)
     chars = [
-        Character(c.name, load_bvh_motion(locate(c.file, data_dir), opts, sel))
+        Character(c.name, load_motion(locate(c.file, data_dir), c.load_options(opts), sel))
         for c in seq.characters
     ]
     try:

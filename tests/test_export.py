@@ -190,3 +190,20 @@ def test_animate_rejects_runs_of_different_sequences(giant, data_dir, tmp_path):
     r = mcmr("animate", str(giant), str(other), "--out", str(tmp_path / "bad"))
     assert r.returncode == 1 and "not the same sequence" in r.stderr
     assert not (tmp_path / "bad.gif").exists()
+
+
+def test_export_of_a_run_whose_character_comes_from_asf_amc(data_dir, tmp_path):
+    """high_five_asf: A read from CMU's ASF/AMC (21 joints, the thorax kept); the export of A
+    reproduces the solver's positions like a BVH-sourced character's."""
+    out = _job(data_dir, tmp_path / "job", "sequence=high_five_asf", "sequence.stop=40",
+               "solver.morph_steps=3", "method=db_ws", "target.scales=[1.5,1.0]")  # fmt: skip
+    r = mcmr("export", str(out))
+    assert r.returncode == 0, r.stderr
+    z = np.load(out / "retargeted.npz")
+    d = read_bvh(out / "export" / "A.bvh")
+    rot, tr = local_transforms(d, 0.01)
+    pos, _ = forward_kinematics(d.parents, rot, tr)
+    names, want = _kept(z, 0)
+    assert len(names) == 21 and "Neck" in names
+    idx = [list(d.names).index(n) for n in names]
+    assert np.abs(pos[:, idx] - want).max() <= 1e-6

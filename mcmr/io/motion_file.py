@@ -1,13 +1,21 @@
-"""Load one character's motion from a BVH file into the canonical :class:`Motion`."""
+"""Load one character's motion from a BVH or ASF/AMC file into the canonical :class:`Motion`.
+
+Both formats go through the same kinematics: the reader gives a joint tree (names, parents,
+offsets, end sites) and local transforms; :func:`_fk` does frame range, resampling, forward
+kinematics and joint selection for either.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from mcmr.errors import ConfigError
+from mcmr.io.asf import AsfAmcData, read_asf_amc
 from mcmr.io.bvh import BvhData, forward_kinematics, local_transforms, read_bvh, resample_transforms
 from mcmr.joints import JointSelection, select_joints
 from mcmr.motion import Motion
@@ -15,13 +23,22 @@ from mcmr.motion import Motion
 
 @dataclass(frozen=True)
 class LoadOptions:
-    """How to turn a BVH file into a motion.
+    """How to turn a motion file into a motion.
 
     Attributes:
         unit: metres per file unit (CMU: 0.056444).
         drop_first_frame: drop row 0 (the cgspeed converter's added T-pose).
         start, stop: frame range [start, stop) in file frames after dropping row 0 (stop None: end).
         fps: resample to this rate (None: keep the file's).
+        source_fps: the file's own frame rate, overriding its header (BVH) or the default
+            (AMC, which has none: 120 fps); None: the file's.
+        rename: file joint name -> name used from then on (end sites ``<joint>_End`` follow
+            their joint), e.g. :data:`mcmr.io.asf.CMU_ASF_TO_MB`.
+        attach: joint -> joint at the same rest position (names after ``rename``) that it is
+            merged into, although that is not its parent: joint selection sees it as a
+            zero-offset child of the target, FK is unchanged (e.g.
+            :data:`mcmr.io.asf.CMU_MB_ATTACH`: the ASF clavicles, siblings of the lower neck at
+            the thorax bone's end). Needs ``JointSelection.merge_coincident``.
     """
 
     unit: float = 1.0
@@ -29,11 +46,70 @@ class LoadOptions:
     start: int = 0
     stop: int | None = None
     fps: float | None = None
+    source_fps: float | None = None
+    rename: Mapping[str, str] | None = None
+    attach: Mapping[str, str] | None = None
 
 
-def motion_from_bvh(data: BvhData, options: LoadOptions, selection: JointSelection) -> Motion:
-    """FK, frame range, resampling and joint selection of parsed BVH data."""
-    return _fk(data, options, selection)[0]
+MotionData = BvhData | AsfAmcData
+"""What a reader returns: a joint tree and its per-frame local transforms."""
+
+
+def motion_from_bvh(data: MotionData, options: LoadOptions, selection: JointSelection) -> Motion:
+    """FK, frame range, resampling and joint selection of parsed BVH (or ASF/AMC) data."""
+    return _fk(renamed(data, options.rename), options, selection)[0]
+
+
+def renamed(data: MotionData, rename: Mapping[str, str] | None) -> MotionData:
+    """``data`` with its joints renamed; an end site named ``<joint>_End...`` follows its joint."""
+    if not rename:
+        return data
+    known = set(data.names)
+    unknown = [k for k in rename if k not in known]
+    if unknown:
+        raise ConfigError(f"{data.path}: rename names joints not in the file: {unknown}")
+    new: list[str] = []
+    for j, n in enumerate(data.names):
+        p = int(data.parents[j])
+        if data.is_end_site[j] and p >= 0 and n.startswith(f"{data.names[p]}_End"):
+            new.append(new[p] + n[len(data.names[p]) :])
+        else:
+            new.append(rename.get(n, n))
+    if len(set(new)) != len(new):
+        dup = sorted({n for n in new if new.count(n) > 1})
+        raise ConfigError(f"{data.path}: rename gives several joints the name(s) {dup}")
+    return dataclasses.replace(data, names=tuple(new))
+
+
+def _selection_tree(
+    data: MotionData, options: LoadOptions, selection: JointSelection
+) -> tuple[np.ndarray, np.ndarray]:
+    """Parents and rest offsets (metres) that joint selection sees: each ``options.attach``
+    joint hangs from its target with a zero offset, so it merges into it as coincident."""
+    parents = np.asarray(data.parents, dtype=np.int64)
+    off = np.asarray(data.offsets, dtype=np.float64) * options.unit
+    if not options.attach:
+        return parents, off
+    if not selection.merge_coincident:
+        raise ConfigError(f"{data.path}: attach {dict(options.attach)} needs merge_coincident")
+    index = {n: j for j, n in enumerate(data.names)}
+    bad = [f"{a}->{b}" for a, b in options.attach.items() if a not in index or b not in index]
+    if bad:
+        raise ConfigError(f"{data.path}: attach names joints not in the file: {bad}")
+    rest = np.zeros_like(off)
+    for j, p in enumerate(parents):
+        rest[j] = off[j] + (rest[p] if p >= 0 else 0.0)
+    parents, off = parents.copy(), off.copy()
+    for a, b in options.attach.items():
+        ja, jb = index[a], index[b]
+        gap = float(np.linalg.norm(rest[ja] - rest[jb]))
+        if jb >= ja or gap >= selection.coincident_tol:
+            raise ConfigError(
+                f"{data.path}: cannot attach {a!r} to {b!r}: the target must come earlier in the "
+                f"file and sit at the same rest position (they are {gap:.3g} m apart)"
+            )
+        parents[ja], off[ja] = jb, 0.0
+    return parents, off
 
 
 @dataclass(frozen=True)
@@ -60,13 +136,17 @@ class SourceFrames:
     leaf_offsets: np.ndarray
 
 
-def source_frames(data: BvhData, options: LoadOptions, selection: JointSelection) -> SourceFrames:
+def source_frames(
+    data: MotionData, options: LoadOptions, selection: JointSelection
+) -> SourceFrames:
     """The motion of ``data`` and the source rotations of its kept joints."""
     from mcmr.joints import selection_indices
 
+    data = renamed(data, options.rename)
     motion, glob = _fk(data, options, selection)
+    sel_parents, sel_offsets = _selection_tree(data, options, selection)
     idx, _, _, _ = selection_indices(
-        data.names, data.parents, data.offsets * options.unit, data.is_end_site, selection
+        data.names, sel_parents, sel_offsets, data.is_end_site, selection
     )
     orig_parent = np.where(data.parents[idx] >= 0, data.parents[idx], idx)
     leaf = np.zeros((len(idx), 3))
@@ -85,7 +165,7 @@ def source_frames(data: BvhData, options: LoadOptions, selection: JointSelection
 
 
 def _fk(
-    data: BvhData, options: LoadOptions, selection: JointSelection
+    data: MotionData, options: LoadOptions, selection: JointSelection
 ) -> tuple[Motion, np.ndarray]:
     where = data.path
     if options.unit <= 0:
@@ -98,9 +178,17 @@ def _fk(
             f"{where}: frame range [{options.start}, {stop}) is outside the file's {n_avail} "
             f"frames{' (after dropping the T-pose row)' if first else ''}"
         )
-    sub = BvhData(**{**data.__dict__, "frames": data.frames[first + options.start : first + stop]})
-    rot, trans = local_transforms(sub, options.unit)
+    lo, hi = first + options.start, first + stop
+    if isinstance(data, BvhData):
+        sub = dataclasses.replace(data, frames=data.frames[lo:hi])
+        rot, trans = local_transforms(sub, options.unit)
+    else:
+        rot, trans = data.local_transforms(lo, hi, options.unit)
     fps = data.fps
+    if options.source_fps is not None:
+        if options.source_fps <= 0:
+            raise ConfigError(f"{where}: source_fps must be positive, got {options.source_fps}")
+        fps = float(options.source_fps)
     if options.fps is not None:
         if options.fps <= 0:
             raise ConfigError(f"{where}: fps must be positive, got {options.fps}")
@@ -108,15 +196,37 @@ def _fk(
             rot, trans = resample_transforms(rot, trans, fps, options.fps)
         fps = float(options.fps)
     positions, glob = forward_kinematics(data.parents, rot, trans)
+    sel_parents, sel_offsets = _selection_tree(data, options, selection)
     skel, pos = select_joints(
         data.names,
-        data.parents,
-        data.offsets * options.unit,
+        sel_parents,
+        sel_offsets,
         data.is_end_site,
         positions,
         selection,
     )
     return Motion(skeleton=skel, positions=pos, fps=fps), glob
+
+
+def read_motion_data(path: str | Path, options: LoadOptions | None = None) -> MotionData:
+    """Parse a ``.bvh`` or ``.amc`` file (the ASF skeleton found by
+    :func:`mcmr.io.asf.find_asf`); anything else is a :class:`ConfigError`."""
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix == ".bvh":
+        return read_bvh(p)
+    if suffix == ".amc":
+        return read_asf_amc(p, fps=options.source_fps if options is not None else None)
+    raise ConfigError(
+        f"{p}: unknown motion file type {p.suffix!r} (expected .bvh, or .amc with its .asf)"
+    )
+
+
+def load_motion(
+    path: str | Path, options: LoadOptions, selection: JointSelection | None = None
+) -> Motion:
+    """Read a ``.bvh`` or ``.amc`` motion file and return its motion in metres."""
+    return motion_from_bvh(read_motion_data(path, options), options, selection or JointSelection())
 
 
 def load_bvh_motion(

@@ -1,0 +1,619 @@
+"""ASF/AMC reading (Acclaim skeleton + motion, CMU's native format).
+
+The reader turns an ASF skeleton and an AMC motion into the same joint tree the BVH path uses
+(names, parents first, rest offsets, end sites) plus per-frame *local* rotations and
+translations, so forward kinematics, frame range, resampling and joint selection are the BVH
+path's own code (:mod:`mcmr.io.motion_file`, :mod:`mcmr.io.bvh`).
+
+Conventions (Acclaim, checked against the cgspeed BVH conversion of CMU 20_11):
+
+* Every ASF bone ``b`` becomes a joint at the bone's *start* (its parent's end), named ``b``;
+  the root is the joint ``root``. A bone's vector is ``direction * length`` in the ASF (world
+  at rest) frame; it is the OFFSET of each of the bone's children, and of an end site
+  ``<b>_End`` for a leaf bone. A joint's position is therefore the end of its parent bone.
+* The bone's axis ``axis a1 a2 a3 ORDER`` gives ``C_b``: rotations about the axes of ``ORDER``
+  by ``a1, a2, a3`` applied in that order to a vector (``XYZ``: ``C = Rz(a3) Ry(a2) Rx(a1)``).
+* The AMC values of a bone give ``M_b`` the same way, in the order of its ``dof`` line
+  (``dof rx ry rz``: ``M = Rz Ry Rx``); the local rotation is ``L_b = C_b M_b C_b^-1`` and the
+  global one ``G_b = G_parent L_b``; the root uses ``orientation`` with its ``axis`` order and
+  the rotation channels of its ``order`` line, its translation is ``position + (TX, TY, TZ)``.
+* Translation dofs ``tx ty tz`` (in the bone's axis frame, after ``M_b``) and the length dof
+  ``l`` (added to ``length``) of a non-root bone move the bone's end, i.e. its children's
+  offsets; CMU files have none.
+* Angles: the ASF's ``:units angle`` for the ASF; ``:DEGREES`` / ``:RADIANS`` in the AMC header
+  for the AMC (default: the ASF's). Lengths stay in file units: the caller's ``unit`` (metres
+  per file unit; CMU ``:units length 0.45``: 0.056444) scales them, as for BVH.
+* AMC frames carry no frame rate: :data:`DEFAULT_AMC_FPS` (CMU captured at 120 Hz; some trials,
+  e.g. subject 60, at 60 Hz: pass ``LoadOptions.source_fps``).
+
+CMU to the cgspeed (MotionBuilder) names: :data:`CMU_ASF_TO_MB` renames the 30 bones and the
+root to the 31 cgspeed joint names; since joints sit at bone starts the match is one to one
+(``thorax`` -> ``Spine1``, the point where the thorax bone starts; ``lowerneck`` -> ``Neck``, its
+end). The cgspeed files give ``Neck`` and ``Left/RightShoulder`` a zero OFFSET where the ASF has
+the thorax vector, so there the thorax has no length and everything above ``Spine1`` is about
+0.12-0.13 m too low. The thorax decision: the ASF keeps its true geometry, and the thorax bone is
+*not* folded away. Merging its end (``Neck``) into ``Spine1`` would make the ``Spine1 -> Neck1``
+and ``Spine1 -> Left/RightArm`` bones change length with the lower-neck and clavicle rotations
+(0.5%: not rigid, which the solver needs), and collapsing it as cgspeed does would throw away
+the 0.13 m. So ``Neck`` (the thorax bone's end) stays a solver joint and the clavicle starts
+``Left/RightShoulder``, which sit at the same point, are merged into it
+(:data:`CMU_MB_ATTACH`, ``LoadOptions.attach``): with the cgspeed selection (``cmu_mb``) an
+ASF character has the usual 20 joints plus ``Neck`` (21), bones ``Spine1 -> Neck`` (thorax),
+``Neck -> Neck1`` and ``Neck -> Left/RightArm`` (clavicles), all rigid; a skeleton config
+then needs classes for ``Neck`` (``conf/sequence/high_five_asf.yaml`` adds them).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from mcmr.errors import AsfAmcError, ConfigError
+
+DEFAULT_AMC_FPS: float = 120.0
+"""Frame rate assumed for an AMC file (which stores none): CMU's capture rate."""
+
+CMU_ASF_TO_MB: dict[str, str] = {
+    "root": "Hips",
+    "lhipjoint": "LHipJoint",
+    "lfemur": "LeftUpLeg",
+    "ltibia": "LeftLeg",
+    "lfoot": "LeftFoot",
+    "ltoes": "LeftToeBase",
+    "rhipjoint": "RHipJoint",
+    "rfemur": "RightUpLeg",
+    "rtibia": "RightLeg",
+    "rfoot": "RightFoot",
+    "rtoes": "RightToeBase",
+    "lowerback": "LowerBack",
+    "upperback": "Spine",
+    "thorax": "Spine1",
+    "lowerneck": "Neck",
+    "upperneck": "Neck1",
+    "head": "Head",
+    "lclavicle": "LeftShoulder",
+    "lhumerus": "LeftArm",
+    "lradius": "LeftForeArm",
+    "lwrist": "LeftHand",
+    "lhand": "LeftFingerBase",
+    "lfingers": "LeftHandIndex1",
+    "lthumb": "LThumb",
+    "rclavicle": "RightShoulder",
+    "rhumerus": "RightArm",
+    "rradius": "RightForeArm",
+    "rwrist": "RightHand",
+    "rhand": "RightFingerBase",
+    "rfingers": "RightHandIndex1",
+    "rthumb": "RThumb",
+}
+"""CMU ASF bone names (joint at the bone's start) -> cgspeed BVH joint names."""
+
+CMU_MB_ATTACH: dict[str, str] = {"LeftShoulder": "Neck", "RightShoulder": "Neck"}
+"""The clavicle starts (cgspeed names), merged into ``Neck``: all three at the thorax's end."""
+
+_DOFS = ("rx", "ry", "rz", "tx", "ty", "tz", "l")
+_ROOT_CH = {"TX": "tx", "TY": "ty", "TZ": "tz", "RX": "rx", "RY": "ry", "RZ": "rz"}
+_ORDER = re.compile(r"^[XYZ]{3}$")
+
+
+@dataclass(frozen=True)
+class _Bone:
+    name: str
+    line: int
+    vector: np.ndarray  # direction * length, file units
+    direction: np.ndarray
+    length: float
+    axis: Rotation  # C
+    dof: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class AsfSkeleton:
+    """A parsed ASF file.
+
+    Attributes:
+        path: where it was read from.
+        name: the ``:name`` value.
+        length_unit, mass_unit: the ``:units`` values (informative; lengths stay in file units).
+        angle_degrees: ``:units angle`` is ``deg``.
+        root_order: the root's AMC channels (``tx``..``rz``) in the order of ``order``.
+        root_position: (3,) ``position``, file units.
+        root_axis: C of the root (from ``orientation`` and ``axis``).
+        bones: name -> bone, in file order.
+        children: name -> child names, in :hierarchy order ("root" included).
+        parent: bone name -> parent name ("root" for the root's children).
+    """
+
+    path: str
+    name: str
+    length_unit: float
+    mass_unit: float
+    angle_degrees: bool
+    root_order: tuple[str, ...]
+    root_position: np.ndarray
+    root_axis: Rotation
+    bones: dict[str, _Bone]
+    children: dict[str, list[str]]
+    parent: dict[str, str]
+
+    def joint_order(self) -> list[str]:
+        """The root and every bone, parents first (depth first in :hierarchy order)."""
+        out: list[str] = []
+        stack = ["root"]
+        while stack:
+            b = stack.pop()
+            out.append(b)
+            stack.extend(reversed(self.children.get(b, [])))
+        return out
+
+    def dof(self, bone: str) -> tuple[str, ...]:
+        return self.root_order if bone == "root" else self.bones[bone].dof
+
+
+@dataclass(frozen=True)
+class AsfAmcData:
+    """An ASF skeleton with an AMC motion, as the joint tree and local transforms FK needs.
+
+    The skeleton attributes mirror :class:`mcmr.io.bvh.BvhData` (``names``, ``parents``,
+    ``offsets`` in file units, ``is_end_site``); the motion is per-frame local transforms.
+
+    Attributes:
+        path: the AMC file (for messages); ``asf_path``: its skeleton.
+        quats: (n, J, 4) local rotation quaternions (scipy order x, y, z, w).
+        translations: (n, J, 3) local translations, file units (offset, plus the root's
+            position channels and any bone translation dofs).
+        fps: the assumed frame rate (AMC stores none).
+    """
+
+    path: str
+    asf_path: str
+    names: tuple[str, ...]
+    parents: np.ndarray
+    offsets: np.ndarray
+    is_end_site: np.ndarray
+    quats: np.ndarray
+    translations: np.ndarray
+    fps: float = DEFAULT_AMC_FPS
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.quats.shape[0])
+
+    def local_transforms(
+        self, start: int = 0, stop: int | None = None, unit: float = 1.0
+    ) -> tuple[Rotation, np.ndarray]:
+        """Local rotations (Rotation of shape (n*J,), frame-major) and translations (n, J, 3)
+        in metres (times ``unit``) of frames [start, stop)."""
+        q = self.quats[start:stop]
+        return Rotation.from_quat(q.reshape(-1, 4)), self.translations[start:stop] * unit
+
+
+class _Lines:
+    """Lines with 1-based numbers, comments (``#``) and blank lines removed; CRLF/LF/CR."""
+
+    def __init__(self, text: str, path: str) -> None:
+        self.path = path
+        self.items: list[tuple[int, list[str]]] = []
+        for i, ln in enumerate(text.splitlines()):
+            s = ln.split("#", 1)[0].strip()
+            if s:
+                self.items.append((i + 1, s.split()))
+        self.pos = 0
+
+    def peek(self) -> tuple[int, list[str]] | None:
+        return self.items[self.pos] if self.pos < len(self.items) else None
+
+    def next(self, what: str) -> tuple[int, list[str]]:
+        if self.pos >= len(self.items):
+            raise self.fail(self.last_line(), f"unexpected end of file, expected {what}")
+        self.pos += 1
+        return self.items[self.pos - 1]
+
+    def last_line(self) -> int | None:
+        return self.items[-1][0] if self.items else None
+
+    def fail(self, line: int | None, msg: str) -> AsfAmcError:
+        return AsfAmcError(self.path, line, msg)
+
+
+def _nums(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> np.ndarray:
+    if len(toks) != n:
+        raise lines.fail(line, f"{what} needs {n} numbers, got {len(toks)}")
+    try:
+        v = np.array([float(t) for t in toks])
+    except ValueError:
+        raise lines.fail(line, f"{what} has a non-numeric value in {toks}") from None
+    if not np.all(np.isfinite(v)):
+        raise lines.fail(line, f"{what} has a non-finite value in {toks}")
+    return v
+
+
+def _axis_rotation(angles: np.ndarray, order: str, degrees: bool) -> Rotation:
+    # Lower-case scipy axes = extrinsic: the first listed rotation is applied first.
+    return Rotation.from_euler(order.lower(), angles, degrees=degrees)
+
+
+def _order(lines: _Lines, line: int, tok: str, what: str) -> str:
+    if not _ORDER.match(tok) or len(set(tok)) != 3:
+        raise lines.fail(line, f"{what}: axis order must be a permutation of XYZ, got {tok!r}")
+    return tok
+
+
+def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
+    """Parse ASF text. Raises :class:`AsfAmcError` naming the file and line."""
+    lines = _Lines(text, path)
+    sections: dict[str, int] = {}
+    name, length_unit, mass_unit, degrees = "", 1.0, 1.0, True
+    root_order: tuple[str, ...] | None = None
+    root_axis_order, root_pos, root_orient = "XYZ", np.zeros(3), np.zeros(3)
+    raw_bones: list[tuple[int, dict[str, tuple[int, list[str]]]]] = []
+    hier: list[tuple[int, list[str]]] = []
+
+    while lines.peek() is not None:
+        no, toks = lines.next("a section")
+        key = toks[0]
+        if not key.startswith(":"):
+            raise lines.fail(no, f"expected a ':section' keyword, got {' '.join(toks)!r}")
+        if key in sections and key != ":documentation":
+            raise lines.fail(no, f"section {key} repeated (first at line {sections[key]})")
+        sections[key] = no
+        if key in (":version", ":name"):
+            if key == ":name":
+                name = " ".join(toks[1:])
+        elif key == ":units":
+            while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
+                uno, ut = lines.next("a unit")
+                if len(ut) != 2:
+                    raise lines.fail(uno, f"expected 'mass|length|angle VALUE', got {ut}")
+                if ut[0] == "angle":
+                    if ut[1].lower() not in ("deg", "rad"):
+                        raise lines.fail(uno, f"angle unit must be deg or rad, got {ut[1]!r}")
+                    degrees = ut[1].lower() == "deg"
+                elif ut[0] in ("mass", "length"):
+                    v = float(_nums(lines, uno, ut[1:], 1, f"{ut[0]} unit")[0])
+                    if v <= 0:
+                        raise lines.fail(uno, f"{ut[0]} unit must be positive, got {v}")
+                    if ut[0] == "mass":
+                        mass_unit = v
+                    else:
+                        length_unit = v
+                else:
+                    raise lines.fail(uno, f"unknown unit {ut[0]!r}")
+        elif key == ":documentation":
+            while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
+                lines.next("documentation")
+        elif key == ":root":
+            while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
+                rno, rt = lines.next("a root entry")
+                if rt[0] == "order":
+                    chans = [c.upper() for c in rt[1:]]
+                    bad = [c for c in chans if c not in _ROOT_CH]
+                    if bad or len(set(chans)) != len(chans):
+                        raise lines.fail(rno, f"bad root order {rt[1:]}")
+                    root_order = tuple(_ROOT_CH[c] for c in chans)
+                elif rt[0] == "axis":
+                    if len(rt) != 2:
+                        raise lines.fail(rno, f"root axis needs one order, got {rt[1:]}")
+                    root_axis_order = _order(lines, rno, rt[1].upper(), "root axis")
+                elif rt[0] == "position":
+                    root_pos = _nums(lines, rno, rt[1:], 3, "root position")
+                elif rt[0] == "orientation":
+                    root_orient = _nums(lines, rno, rt[1:], 3, "root orientation")
+                else:
+                    raise lines.fail(rno, f"unknown root entry {rt[0]!r}")
+        elif key == ":bonedata":
+            while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
+                bno, bt = lines.next("'begin'")
+                if bt != ["begin"]:
+                    raise lines.fail(bno, f"expected 'begin' in :bonedata, got {' '.join(bt)!r}")
+                fields: dict[str, tuple[int, list[str]]] = {}
+                while True:
+                    fno, ft = lines.next(f"'end' of the bone block opened at line {bno}")
+                    if ft == ["end"]:
+                        break
+                    if ft[0].startswith(":") or ft == ["begin"]:
+                        raise lines.fail(fno, f"bone block opened at line {bno} has no 'end'")
+                    if ft[0] == "limits" or ft[0].startswith("("):
+                        continue  # limits, possibly over several lines: not used
+                    if ft[0] in fields:
+                        raise lines.fail(fno, f"{ft[0]!r} repeated in the bone block")
+                    fields[ft[0]] = (fno, ft[1:])
+                raw_bones.append((bno, fields))
+        elif key == ":hierarchy":
+            hno, ht = lines.next("'begin'")
+            if ht != ["begin"]:
+                raise lines.fail(hno, f"expected 'begin' in :hierarchy, got {' '.join(ht)!r}")
+            while True:
+                hno, ht = lines.next("'end' of :hierarchy")
+                if ht == ["end"]:
+                    break
+                if ht[0].startswith(":"):
+                    raise lines.fail(hno, ":hierarchy has no 'end'")
+                hier.append((hno, ht))
+        else:
+            raise lines.fail(no, f"unknown section {key!r}")
+
+    for req in (":root", ":bonedata", ":hierarchy"):
+        if req not in sections:
+            raise lines.fail(None, f"missing {req} section")
+    if root_order is None:
+        raise lines.fail(sections[":root"], "root has no 'order' line")
+
+    bones: dict[str, _Bone] = {}
+    for bno, fields in raw_bones:
+        if "name" not in fields or len(fields["name"][1]) != 1:
+            raise lines.fail(bno, "bone block needs 'name NAME'")
+        bname = fields["name"][1][0]
+        if bname == "root" or bname in bones:
+            raise lines.fail(fields["name"][0], f"duplicate bone name {bname!r}")
+        for req in ("direction", "length"):
+            if req not in fields:
+                raise lines.fail(bno, f"bone {bname!r} has no {req!r}")
+        dno, dt = fields["direction"]
+        direction = _nums(lines, dno, dt, 3, f"direction of {bname!r}")
+        lno, lt = fields["length"]
+        length = float(_nums(lines, lno, lt, 1, f"length of {bname!r}")[0])
+        if "axis" in fields:
+            ano, at = fields["axis"]
+            if len(at) != 4:
+                raise lines.fail(ano, f"axis of {bname!r} needs 3 angles and an order, got {at}")
+            order = _order(lines, ano, at[3].upper(), f"axis of {bname!r}")
+            axis = _axis_rotation(
+                _nums(lines, ano, at[:3], 3, f"axis of {bname!r}"), order, degrees
+            )
+        else:
+            axis = Rotation.identity()
+        dof: tuple[str, ...] = ()
+        if "dof" in fields:
+            fno, dft = fields["dof"]
+            dof = tuple(d.lower() for d in dft)
+            bad = [d for d in dof if d not in _DOFS]
+            if bad or len(set(dof)) != len(dof):
+                raise lines.fail(fno, f"bad dof list {dft} for bone {bname!r}")
+        bones[bname] = _Bone(bname, bno, direction * length, direction, length, axis, dof)
+
+    children: dict[str, list[str]] = {"root": []}
+    parent_of: dict[str, tuple[str, int]] = {}
+    for hno, ht in hier:
+        par = ht[0]
+        if par != "root" and par not in bones:
+            raise lines.fail(hno, f"hierarchy names undefined bone {par!r}")
+        if len(ht) < 2:
+            raise lines.fail(hno, f"hierarchy line for {par!r} lists no children")
+        for ch in ht[1:]:
+            if ch not in bones:
+                raise lines.fail(hno, f"hierarchy names undefined bone {ch!r}")
+            if ch in parent_of:
+                raise lines.fail(
+                    hno,
+                    f"bone {ch!r} has two parents ({parent_of[ch][0]!r} at line "
+                    f"{parent_of[ch][1]} and {par!r})",
+                )
+            parent_of[ch] = (par, hno)
+            children.setdefault(par, []).append(ch)
+    # Every bone must reach the root: walk up iteratively; a revisit inside one walk is a cycle.
+    state: dict[str, int] = {"root": 2}  # 1: on the current walk, 2: reaches the root
+    for b in bones:
+        walk: list[str] = []
+        cur = b
+        while state.get(cur) != 2:
+            if state.get(cur) == 1:
+                cyc = walk[walk.index(cur) :]
+                raise lines.fail(
+                    parent_of[cur][1], f"cycle in :hierarchy: {' -> '.join([*cyc, cur])}"
+                )
+            if cur not in parent_of:
+                raise lines.fail(sections[":hierarchy"], f"bone {cur!r} is not in the :hierarchy")
+            state[cur] = 1
+            walk.append(cur)
+            cur = parent_of[cur][0]
+        for w in walk:
+            state[w] = 2
+
+    return AsfSkeleton(
+        path=path,
+        name=name,
+        length_unit=length_unit,
+        mass_unit=mass_unit,
+        angle_degrees=degrees,
+        root_order=root_order,
+        root_position=root_pos,
+        root_axis=_axis_rotation(root_orient, root_axis_order, degrees),
+        bones=bones,
+        children=children,
+        parent={b: p for b, (p, _) in parent_of.items()},
+    )
+
+
+def parse_amc(
+    text: str, skel: AsfSkeleton, path: str = "<string>", fps: float = DEFAULT_AMC_FPS
+) -> AsfAmcData:
+    """Parse AMC text against ``skel``. Raises :class:`AsfAmcError` naming the file and line."""
+    lines = _Lines(text, path)
+    order = skel.joint_order()
+    col = {b: k for k, b in enumerate(order)}
+    needed = {b for b in order if skel.dof(b)}
+    degrees = skel.angle_degrees
+    while (p := lines.peek()) is not None and p[1][0].startswith(":"):
+        no, toks = lines.next("header")
+        key = toks[0].upper()
+        if key == ":DEGREES":
+            degrees = True
+        elif key == ":RADIANS":
+            degrees = False
+        elif key != ":FULLY-SPECIFIED":
+            raise lines.fail(no, f"unknown AMC header {toks[0]!r}")
+
+    values: list[dict[str, np.ndarray]] = []
+    frame_line: list[int] = []
+    cur: dict[str, np.ndarray] | None = None
+
+    def close(at: int | None) -> None:
+        if cur is not None and len(cur) < len(needed):
+            missing = sorted(needed - cur.keys(), key=col.__getitem__)
+            raise lines.fail(
+                at,
+                f"frame {len(values) - 1 + first} (line {frame_line[-1]}) is missing "
+                f"bone(s) {missing}",
+            )
+
+    first = 1
+    while lines.peek() is not None:
+        no, toks = lines.next("a frame")
+        if len(toks) == 1 and toks[0].lstrip("-").isdigit():
+            k = int(toks[0])
+            close(no)
+            if cur is None:
+                first = k
+            elif k != first + len(values):
+                raise lines.fail(
+                    no,
+                    f"frame {k} follows frame {first + len(values) - 1}: frames must be "
+                    f"numbered consecutively",
+                )
+            cur = {}
+            values.append(cur)
+            frame_line.append(no)
+            continue
+        bone = toks[0]
+        if cur is None:
+            raise lines.fail(no, f"expected a frame number, got {' '.join(toks)!r}")
+        if bone not in col:
+            raise lines.fail(no, f"unknown bone {bone!r} (not in {skel.path})")
+        if bone in cur:
+            raise lines.fail(no, f"bone {bone!r} listed twice in frame {first + len(values) - 1}")
+        dof = skel.dof(bone)
+        if len(toks) - 1 != len(dof):
+            raise lines.fail(
+                no,
+                f"bone {bone!r} has {len(dof)} dof ({' '.join(dof) or 'none'}) but the line "
+                f"has {len(toks) - 1} values: expected {len(dof)}, got {len(toks) - 1}",
+            )
+        cur[bone] = _nums(lines, no, toks[1:], len(dof), f"bone {bone!r}")
+    if cur is None:
+        raise lines.fail(lines.last_line(), "no frames")
+    close(lines.last_line())
+
+    # Joint tree: one joint per bone at the bone's start, end sites at the ends of leaf bones.
+    n = len(values)
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[np.ndarray] = []
+    end_site: list[bool] = []
+    vec_of: dict[str, np.ndarray] = {"root": np.zeros(3)}
+    vec_of.update({b: bn.vector for b, bn in skel.bones.items()})
+    index: dict[str, int] = {}
+    for b in order:
+        par = -1 if b == "root" else index[skel.parent[b]]
+        index[b] = len(names)
+        names.append(b)
+        parents.append(par)
+        offsets.append(np.zeros(3) if par < 0 else vec_of[names[par]])
+        end_site.append(False)
+    end_index: dict[str, int] = {}
+    for b in order:
+        if b != "root" and not skel.children.get(b):
+            end_index[b] = len(names)
+            names.append(f"{b}_End")
+            parents.append(index[b])
+            offsets.append(vec_of[b])
+            end_site.append(True)
+    J = len(names)
+    off = np.asarray(offsets, dtype=np.float64).reshape(J, 3)
+    quats = np.zeros((n, J, 4))
+    quats[..., 3] = 1.0
+    trans = np.broadcast_to(off, (n, J, 3)).copy()
+    for b in order:
+        dof = skel.dof(b)
+        if not dof:
+            continue
+        j = index[b]
+        vals = np.stack([values[i][b] for i in range(n)])  # (n, len(dof))
+        rot = [k for k, d in enumerate(dof) if d[0] == "r"]
+        C = skel.root_axis if b == "root" else skel.bones[b].axis
+        if rot:
+            axes = "".join(dof[k][1] for k in rot)
+            M = Rotation.from_euler(axes, vals[:, rot], degrees=degrees)
+            quats[:, j] = (C * M * C.inv()).as_quat()
+        t = np.zeros((n, 3))
+        for k, d in enumerate(dof):
+            if d[0] == "t":
+                t[:, "xyz".index(d[1])] = vals[:, k]
+        if b == "root":
+            trans[:, j] = skel.root_position + t
+            continue
+        bone = skel.bones[b]
+        extra = np.zeros((n, 3))
+        if "l" in dof:
+            extra += vals[:, [dof.index("l")]] * bone.direction
+        if any(d[0] == "t" for d in dof):
+            extra += (C * M).apply(t) if rot else C.apply(t)
+        if np.any(extra):
+            kids = [index[c] for c in skel.children.get(b, [])] or [end_index[b]]
+            trans[:, kids] += extra[:, None, :]
+    return AsfAmcData(
+        path=path,
+        asf_path=skel.path,
+        names=tuple(names),
+        parents=np.asarray(parents, dtype=np.int64),
+        offsets=off,
+        is_end_site=np.asarray(end_site, dtype=bool),
+        quats=quats,
+        translations=trans,
+        fps=float(fps),
+    )
+
+
+def _read_text(path: Path) -> str:
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise AsfAmcError(str(path), None, "file not found") from None
+    except OSError as e:
+        raise AsfAmcError(str(path), None, f"cannot read: {e.strerror}") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
+
+
+def find_asf(amc_path: str | Path) -> Path:
+    """The skeleton of ``SS_TT.amc``: ``SS.asf`` beside it, else the only ``.asf`` there."""
+    amc = Path(amc_path)
+    subject = amc.stem.split("_", 1)[0]
+    cand = amc.with_name(f"{subject}.asf")
+    if cand.is_file():
+        return cand
+    others = sorted(p for p in amc.parent.glob("*") if p.suffix.lower() == ".asf" and p.is_file())
+    if len(others) == 1:
+        return others[0]
+    raise ConfigError(
+        f"{amc}: no skeleton file: expected {cand} "
+        + (
+            f"(the directory has several .asf files: {[p.name for p in others]})"
+            if others
+            else "(and there is no other .asf file in that directory)"
+        )
+    )
+
+
+def read_asf(path: str | Path) -> AsfSkeleton:
+    p = Path(path)
+    return parse_asf(_read_text(p), str(p))
+
+
+def read_asf_amc(
+    amc_path: str | Path, asf_path: str | Path | None = None, fps: float | None = None
+) -> AsfAmcData:
+    """Read an AMC motion and its ASF skeleton (found by :func:`find_asf` unless given).
+
+    ``fps``: the file's frame rate (default :data:`DEFAULT_AMC_FPS`).
+    """
+    amc = Path(amc_path)
+    text = _read_text(amc)
+    skel = read_asf(find_asf(amc) if asf_path is None else asf_path)
+    return parse_amc(text, skel, str(amc), DEFAULT_AMC_FPS if fps is None else fps)
