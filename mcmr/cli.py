@@ -9,6 +9,8 @@ mcmr export RUN_DIR [--out DIR] [--unit M]
                                   the result as BVH (one file per character) and CSV
 mcmr animate RUN_DIR... [--out FILE] [--step K]
                                   source and result(s) side by side: GIF (and MP4 with ffmpeg)
+mcmr sequence add NAME FILE... [--unit M] [--fps F] [--drop-first-frame] [--contact J1 J2]
+                                  a sequence config for your own capture (user config dir)
 mcmr data fetch [--from DIR] ...  fill the data directory with the motion files
 mcmr data list                    show the data files and whether they are present
 """
@@ -20,7 +22,7 @@ import logging
 import sys
 from pathlib import Path
 
-from mcmr.compose import compose_run_config, conf_dir  # noqa: F401  (public through mcmr.cli too)
+from mcmr.compose import compose_run_config, conf_dir, with_searchpath  # noqa: F401
 from mcmr.errors import McmrError
 
 log = logging.getLogger("mcmr")
@@ -70,6 +72,7 @@ def _run_hydra(args: list[str]) -> int:
     from mcmr.hydra_callbacks import SweepOutcome
     from mcmr.sweep import check_overrides
 
+    args = with_searchpath(args)  # the user's own configs (mcmr sequence add) on the search path
     check_overrides(args)  # our own error for an unknown method, sequence, ... (no output made)
     SweepOutcome.last = None
     saved = sys.argv
@@ -111,6 +114,36 @@ def _data(args: list[str]) -> int:
     for e in MANIFEST:
         state = "present" if (root / e.path).is_file() else "missing"
         print(f"{state:8} {root / e.path}  <- {e.url}")
+    return 0
+
+
+def _sequence(args: list[str]) -> int:
+    from mcmr.user_sequences import add_sequence
+
+    p = argparse.ArgumentParser(prog="mcmr sequence", description="Your own sequences.")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    a = sub.add_parser("add", help="write a sequence config for your motion files")
+    a.add_argument("name")
+    a.add_argument("files", nargs="+", help="one motion file per character (.bvh, .amc)")
+    a.add_argument("--unit", type=float, default=1.0, help="metres per file unit (CMU: 0.056444)")
+    a.add_argument("--fps", type=float, help="resample to this rate")
+    a.add_argument("--drop-first-frame", action="store_true", help="row 0 is a T-pose")
+    a.add_argument("--contact", nargs=2, metavar="JOINT", help="contact joints, one per character")
+    a.add_argument("--names", nargs="+", help="character names (default A, B, ...)")
+    a.add_argument("--conf-dir", help="where to write (default: $MCMR_CONF_DIR or ~/.config)")
+    a.add_argument("--force", action="store_true", help="replace an existing config")
+    ns = p.parse_args(args)
+    path = add_sequence(
+        ns.name, ns.files, ns.conf_dir, ns.unit, ns.fps, ns.drop_first_frame, ns.contact,
+        ns.names, ns.force,
+    )  # fmt: skip
+    print(path)
+    if ns.conf_dir:
+        print(
+            f"use it with: mcmr run sequence={ns.name} 'hydra.searchpath=[file://{Path(ns.conf_dir).resolve()}]'"
+        )
+    else:
+        print(f"use it with: mcmr run sequence={ns.name}")
     return 0
 
 
@@ -214,6 +247,8 @@ def main(argv: list[str] | None = None) -> int:
             return _run_hydra(rest)
         if cmd == "data":
             return _data(rest)
+        if cmd == "sequence":
+            return _sequence(rest)
         if cmd == "report":
             return _report(rest)
         if cmd == "reproduce":

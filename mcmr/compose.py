@@ -11,17 +11,59 @@ from pathlib import Path
 
 from mcmr.errors import McmrError
 
+CONF_ENV = "MCMR_CONF_DIR"
+
 
 def conf_dir() -> Path:
-    """The Hydra config directory: ``$MCMR_CONF_DIR``, else the repository's ``conf/``."""
-    env = os.environ.get("MCMR_CONF_DIR")
-    p = Path(env) if env else Path(__file__).resolve().parents[1] / "conf"
+    """The primary Hydra config directory: the repository's ``conf/``, or ``$MCMR_CONF_DIR`` when
+    that holds a ``config.yaml`` of its own (a full replacement)."""
+    env = os.environ.get(CONF_ENV)
+    full = env and (Path(env) / "config.yaml").is_file()
+    p = Path(env) if full else Path(__file__).resolve().parents[1] / "conf"
     if not (p / "config.yaml").is_file():
         raise McmrError(
             f"config directory {p} has no config.yaml; install mcmr from its repository "
             f"(pip install -e .) or set MCMR_CONF_DIR"
         )
     return p
+
+
+def user_conf_dir() -> Path:
+    """Where a user's own configs live (``mcmr sequence add`` writes there): ``$MCMR_CONF_DIR``
+    (without a config.yaml: configs added to the repository's), else
+    ``$XDG_CONFIG_HOME/mcmr/conf`` (default ``~/.config/mcmr/conf``)."""
+    env = os.environ.get(CONF_ENV)
+    if env and not (Path(env) / "config.yaml").is_file():
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    return Path(base) / "mcmr" / "conf"
+
+
+def _searchpath_override(overrides: list[str]) -> str | None:
+    return next((o for o in overrides if o.lstrip("+").startswith("hydra.searchpath=")), None)
+
+
+def with_searchpath(overrides: list[str] | tuple[str, ...]) -> list[str]:
+    """``overrides`` with the user config directory on Hydra's search path (when it exists and
+    the overrides do not set ``hydra.searchpath`` themselves)."""
+    out = list(overrides)
+    user = user_conf_dir()
+    if user.is_dir() and _searchpath_override(out) is None:
+        out.append(f"hydra.searchpath=[file://{user.resolve()}]")
+    return out
+
+
+def search_dirs(overrides: list[str] | tuple[str, ...]) -> list[Path]:
+    """Every config directory a composition with ``overrides`` searches: the primary one, then
+    the ``file://`` entries of a ``hydra.searchpath`` override (or the user config directory)."""
+    dirs = [conf_dir()]
+    o = _searchpath_override(with_searchpath(overrides))
+    if o is not None:
+        value = o.split("=", 1)[1].strip().strip("[]")
+        for entry in (e.strip().strip("'\"") for e in value.split(",")):
+            if entry.startswith("file://"):
+                dirs.append(Path(entry[len("file://") :]))
+    return dirs
 
 
 def compose_run_config(*overrides: str):
@@ -34,4 +76,4 @@ def compose_run_config(*overrides: str):
     from mcmr.config import parse_run_config
 
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
-        return parse_run_config(compose("config", overrides=list(overrides)))
+        return parse_run_config(compose("config", overrides=with_searchpath(overrides)))

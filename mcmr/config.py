@@ -36,6 +36,9 @@ class CharacterFile:
         rename, attach: joint renaming, and joints merged into a coincident non-parent joint
             (see ``LoadOptions``); e.g. the CMU ASF bone names to the cgspeed names and the
             clavicle starts merged into the neck base (:mod:`mcmr.io.asf`).
+        start, stop: this file's frame range (None: the sequence's), e.g. to cut trials of
+            different lengths to one.
+        offset: (3,) metres added to every joint after loading: trials placed side by side.
     """
 
     name: str = "?"
@@ -45,12 +48,22 @@ class CharacterFile:
     source_fps: float | None = None
     rename: dict[str, str] | None = None
     attach: dict[str, str] | None = None
+    start: int | None = None
+    stop: int | None = None
+    offset: list[float] | None = None
 
     def validate(self) -> None:
+        key0 = f"sequence.characters[{self.name}]"
         for key in ("unit", "source_fps"):
             v = getattr(self, key)
             if v is not None and not v > 0:
-                raise ConfigError(f"sequence.characters[{self.name}].{key} must be > 0, got {v}")
+                raise ConfigError(f"{key0}.{key} must be > 0, got {v}")
+        if self.start is not None and self.start < 0:
+            raise ConfigError(f"{key0}.start must be >= 0, got {self.start}")
+        if self.offset is not None and (
+            len(self.offset) != 3 or not all(abs(float(v)) < 1e4 for v in self.offset)
+        ):
+            raise ConfigError(f"{key0}.offset must be 3 numbers (metres), got {self.offset}")
 
     def load_options(self, base: Any) -> Any:
         """``base`` (a :class:`~mcmr.io.motion_file.LoadOptions`) with this file's overrides."""
@@ -58,7 +71,7 @@ class CharacterFile:
 
         over: dict[str, Any] = {
             k: getattr(self, k)
-            for k in ("drop_first_frame", "unit", "source_fps")
+            for k in ("drop_first_frame", "unit", "source_fps", "start", "stop")
             if getattr(self, k) is not None
         }
         if self.rename is not None:

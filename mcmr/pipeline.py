@@ -22,12 +22,14 @@ from mcmr.io.data import locate
 from mcmr.io.motion_file import LoadOptions, load_motion
 from mcmr.joints import JointSelection
 from mcmr.metrics import Skeletons, compute_metrics, contact_gap_metrics
+from mcmr.motion import Motion
 from mcmr.scene import Character, Scene, make_scene
 from mcmr.scenes import loop_with_reverse
 from mcmr.solve import RetargetResult, retarget
 from mcmr.stiffness import stiffness_weights
 from mcmr.targets import target_lengths
 from mcmr.threads import fixed_blas_threads
+from mcmr.topology import infer_parts, merge_parts
 
 OUTPUT_NPZ = "retargeted.npz"
 METRICS_JSON = "metrics.json"
@@ -59,10 +61,12 @@ def joint_selection(skel: SkeletonConfig) -> JointSelection:
 def load_scene(seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None) -> Scene:
     """Read every character file of ``seq`` (relative to the data directory) into a scene."""
     opts, sel = load_options(seq), joint_selection(skel)
-    chars = [
-        Character(c.name, load_motion(locate(c.file, data_dir), c.load_options(opts), sel))
-        for c in seq.characters
-    ]
+    chars = []
+    for c in seq.characters:
+        motion = load_motion(locate(c.file, data_dir), c.load_options(opts), sel)
+        if c.offset is not None:  # placed side by side with the others
+            motion = Motion(motion.skeleton, motion.positions + np.asarray(c.offset), motion.fps)
+        chars.append(Character(c.name, motion))
     try:
         scene = make_scene(chars)
     except ValidationError as e:
@@ -71,8 +75,38 @@ def load_scene(seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None) 
     return scene if seq.loop_to is None else loop_with_reverse(scene, seq.loop_to)
 
 
+def complete_skeleton(skel: SkeletonConfig, scene: Scene) -> SkeletonConfig:
+    """``skel`` with every body-part entry it leaves empty (stiffness classes, spine, feet, end
+    effectors, knees, elbows, capsule classes, contact feet) inferred from the scene's
+    skeletons (:mod:`mcmr.topology`); entries the config names are kept as they are."""
+    want = {
+        "stiffness": not skel.stiffness,
+        "spine": not skel.spine,
+        "feet": not skel.feet,
+        "end_effectors": not skel.end_effectors,
+        "knees": not skel.knees,
+        "elbows": not skel.elbows,
+        "bone_class": not skel.bone_class,
+        "contact": not skel.foot_contact.joints,
+    }
+    if not any(want.values()):
+        return skel
+    per = []
+    for ch in scene.characters:
+        sk = ch.motion.skeleton
+        per.append(
+            infer_parts(sk.names, sk.parents, ch.motion.positions[0], f"character {ch.name!r}")
+        )
+    parts = merge_parts(per)
+    over: dict[str, Any] = {k: getattr(parts, k) for k in want if want[k] and k != "contact"}
+    if want["contact"]:
+        over["foot_contact"] = dataclasses.replace(skel.foot_contact, joints=parts.contact_joints)
+    return dataclasses.replace(skel, **over)
+
+
 def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
     """Retarget ``scene`` as ``run`` says. Returns the result and the target bone lengths."""
+    run = dataclasses.replace(run, skeleton=complete_skeleton(run.skeleton, scene))
     lengths = target_lengths(scene, run.target.scales, run.target.bone_lengths)
     method = run.method
     S = stiffness_weights(
@@ -140,6 +174,7 @@ def solve_timed(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarra
 
 def quality_metrics(run: RunConfig, scene: Scene, result: RetargetResult, lengths) -> dict:
     """The quality metrics of ``result`` (positions only; see :mod:`mcmr.metrics`)."""
+    run = dataclasses.replace(run, skeleton=complete_skeleton(run.skeleton, scene))
     sk = Skeletons(scene.joint_names, scene.parents, scene.character)
     spec = run.metrics.to_spec(run.skeleton)
     seq = run.sequence  # a trial's own thresholds, where its capture needs them
@@ -242,6 +277,10 @@ def run_to_dir(
     with fixed_blas_threads(run.blas_threads) as blas:
         if scene is None:
             scene = load_scene(run.sequence, run.skeleton, run.data_dir)
+        inferred = complete_skeleton(run.skeleton, scene)
+        if inferred is not run.skeleton:  # record the body parts the job used
+            run = dataclasses.replace(run, skeleton=inferred)
+            atomic_write_text(out / RUN_CONFIG, OmegaConf.to_yaml(OmegaConf.structured(run)))
         result, lengths = solve_timed(run, scene)
         metrics = job_metrics(run, scene, result, quality_metrics(run, scene, result, lengths))
     metrics.update(blas)

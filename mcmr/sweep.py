@@ -38,22 +38,24 @@ def check_overrides(overrides: list[str]) -> None:
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
 
-    from mcmr.compose import conf_dir
+    from mcmr.compose import search_dirs
 
     args = [a for a in overrides if not a.startswith("-")]
     try:
         parsed = OverridesParser.create().parse_overrides(args)
     except HydraException as e:
         raise ConfigError(f"bad override: {str(e).splitlines()[0]}") from None
-    root = conf_dir()
+    roots = search_dirs(args)
     for o in parsed:
-        group = root / o.get_key_element().lstrip("+~")
-        if not group.is_dir() or o.is_delete():
+        key = o.get_key_element().lstrip("+~")
+        groups = [r / key for r in roots if (r / key).is_dir()]
+        if not groups or o.is_delete():
             continue
         values = list(o.sweep_string_iterator()) if o.is_sweep_override() else [o.value()]
-        options = sorted(p.stem for p in group.glob("*.yaml"))
+        options = sorted({p.stem for g in groups for p in g.glob("*.yaml")})
         for v in values:
-            if v is not None and not (group / f"{v}.yaml").is_file() and not _plugin(o, v):
+            found = any((g / f"{v}.yaml").is_file() for g in groups)
+            if v is not None and not found and not _plugin(o, v):
                 raise ConfigError(
                     f"{o.get_key_element()}={v}: no such config; choose one of {options}"
                 )
@@ -74,11 +76,11 @@ def expand_jobs(overrides: list[str]) -> tuple[DictConfig, list[list[str]]]:
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
 
-    from mcmr.compose import conf_dir
+    from mcmr.compose import conf_dir, with_searchpath
 
     try:
         parsed = OverridesParser.create().parse_overrides(list(overrides))
-        fixed = [o.input_line for o in parsed if not o.is_sweep_override()]
+        fixed = with_searchpath([o.input_line for o in parsed if not o.is_sweep_override()])
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
             cfg = compose("config", overrides=fixed, return_hydra_config=True)
     except HydraException as e:
@@ -103,8 +105,10 @@ def expected_jobs(sweep_dir: Path) -> list[list[str]] | None:
 def _compose_job(compose, overrides: list[str]) -> DictConfig:
     from hydra.errors import HydraException
 
+    from mcmr.compose import with_searchpath
+
     try:
-        return compose("config", overrides=overrides)
+        return compose("config", overrides=with_searchpath(overrides))
     except HydraException as e:
         msg = "; ".join(str(e).splitlines()[:2])
         raise ConfigError(f"overrides {overrides}: {msg}") from None

@@ -231,3 +231,33 @@ def test_report_records_the_blas_threads_of_its_jobs(sweep, tmp_path):
     for name in ("table1a.csv", "quality.md", "jobs.csv", "report.md"):
         text = (tmp_path / "rep" / name).read_text()
         assert "jobs_blas_threads: 1 thread (openblas 0.3.31 Haswell)" in text, name
+
+
+GOOD = {
+    "knee_flex_change_mean_deg_c0": 2.0, "knee_flexed30_frac_c0": 0.0,
+    "foot_lift_max_c0": 0.0, "foot_sink_max_c0": 0.0, "foot_lift_max_c1": 0.001,
+    "foot_sink_max_c1": 0.0, "floor_penetration_max": 0.0, "lowest_joint_lift_max_c1": 0.01,
+    "disp_mean_outside_c1": 0.02, "foot_slide_c0": 0.02, "foot_slide_source_c0": 0.05,
+    "foot_slide_c1": 0.005, "foot_slide_source_c1": 0.05, "contact_kept": 1.0,
+    "contact_gap_change": 0.01, "penetration_max": 0.0, "bone_err_max": 1e-7, "converged": True,
+}  # fmt: skip
+
+
+def test_motion_quality_claims_count_the_acceptance_tests(tmp_path):
+    from mcmr.report.summary import acceptance_table, motion_claims
+
+    root = tmp_path / "mq"
+    bad = {**GOOD, "knee_flex_change_mean_deg_c0": 70.0, "knee_flexed30_frac_c0": 1.0,
+           "lowest_joint_lift_max_c1": 0.5, "foot_sink_max_c1": 0.2}  # fmt: skip
+    for i, (method, q) in enumerate((("db_ws", bad), ("mcmr", GOOD))):
+        m = _metrics("high_five", "db_ws", 0.001, 0.03, 12.0, **q)
+        m.update(method=method, overrides=[f"method={method}"])
+        _job(root, i, "ok", m)
+    df = collect(root)
+    t = acceptance_table(df).set_index("method")
+    assert t.loc["db_ws", "passed"] == "6/9" and t.loc["mcmr", "passed"] == "9/9"
+    assert not t.loc["db_ws", "knee"] and not t.loc["db_ws", "lift"]
+    folds, drags, keeps = motion_claims(df)
+    assert folds.verdict == "found" and "70.0" in folds.measured
+    assert drags.verdict == "found"
+    assert keeps.verdict == "reproduced" and "9/9 (DB-WS 6)" in keeps.measured

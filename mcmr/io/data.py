@@ -22,6 +22,7 @@ from mcmr.io.atomic import atomic_write
 DATA_ENV = "MCMR_DATA_DIR"
 DEFAULT_DATA_DIR = "data"
 _UPSTREAM = "https://raw.githubusercontent.com/una-dinosauria/cmu-mocap"
+_CMU = "http://mocap.cs.cmu.edu/subjects"  # CMU's own site: SS/SS.asf, SS/SS_TT.amc
 
 
 @dataclass(frozen=True)
@@ -80,6 +81,31 @@ MANIFEST: tuple[DataFile, ...] = (
         f"{_UPSTREAM}/62ac0fb0ec43cff2bf66426928f4fa6682d4bbdc/023/23_20.bvh",
         292512,
         copy_sha256="02da200426abaf04243fa052e772476eeabaa3e44341afddb48aac02af50a125",
+    ),
+    # CMU's original ASF/AMC files (byte-identical to the copies in SOURCES.md): hash enforced.
+    DataFile(
+        "cmu_asf_amc/20.asf",
+        f"{_CMU}/20/20.asf",
+        7260,
+        sha256="1b85e296d50b0c1bbc87b154486ea5192ec4d99748e7bd9e9fb0419a0be8214b",
+    ),
+    DataFile(
+        "cmu_asf_amc/20_11.amc",
+        f"{_CMU}/20/20_11.amc",
+        185421,
+        sha256="b7aa8cf0f11ccd11f04039e6d522af44cd1f4cb114916d8ad9572bddf71cfc04",
+    ),
+    DataFile(
+        "cmu_asf_amc/60.asf",
+        f"{_CMU}/60/60.asf",
+        7274,
+        sha256="bf20990ec1b9ed0adcb8227f3ebc2f502d0955cbf7499623a07d099d7b104c6c",
+    ),
+    DataFile(
+        "cmu_asf_amc/60_01.amc",
+        f"{_CMU}/60/60_01.amc",
+        1787621,
+        sha256="d06e823aeb985cfa9382ac54c09a0ed4cd716e34e68a90f535065974dfc7201f",
     ),
 )
 

@@ -53,6 +53,12 @@ def _contact(sequence: str) -> list[str] | None:
         return None
 
 
+def _a_at_2x(scales: str) -> bool:
+    """The paper's Figure-4 case: A at 2.0x, everybody else unscaled (any number of people)."""
+    v = [float(x) for x in str(scales).split(",")]
+    return v[0] == 2.0 and all(x == 1.0 for x in v[1:])
+
+
 def write_figures(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
     """The figures the jobs allow (a figure needs its swept variable to take several values)."""
     made: list[Path] = []
@@ -61,7 +67,7 @@ def write_figures(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
         return made
     default_n = ok["n_neighbors"].isna() | (ok["n_neighbors"] == 12)
     shortest = ok["n_frames"] == ok.groupby("sequence")["n_frames"].transform("min")
-    fig4 = ok[(ok["scales"] == "2,1") & shortest & default_n]
+    fig4 = ok[ok["scales"].map(_a_at_2x) & shortest & default_n]
     for seq, g in fig4.groupby("sequence"):
         p = out / f"figure4_{seq}.png"
         if plots.figure4(g, _contact(seq), p, footer):

@@ -410,7 +410,7 @@ def mcmr_keeps_motion(mq: pd.DataFrame) -> Claim:
         r = own.iloc[0]
         failed = [k for k in keys if not r[k]]
         n_own = len(keys) - len(failed)
-        n_base = int(base.iloc[0][keys].sum()) if len(base) else 0
+        n_base = sum(bool(base.iloc[0][k]) for k in keys) if len(base) else 0
         all_ok &= not failed
         better &= n_own > n_base
         parts.append(

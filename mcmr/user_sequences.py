@@ -1,0 +1,89 @@
+"""A user's own capture as a sequence config (``mcmr sequence add``), outside the repository.
+
+The config goes to ``<user config dir>/sequence/<name>.yaml`` (:func:`mcmr.compose.user_conf_dir`:
+``$MCMR_CONF_DIR``, else ``~/.config/mcmr/conf``), which every composition puts on Hydra's search
+path; ``hydra.searchpath=[file://DIR]`` works as well.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from mcmr.compose import conf_dir, user_conf_dir
+from mcmr.errors import ConfigError
+from mcmr.io.atomic import atomic_write_text
+
+NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+SUFFIXES = (".bvh", ".amc")
+
+
+def add_sequence(
+    name: str,
+    files: Sequence[str],
+    out_dir: str | Path | None = None,
+    unit: float = 1.0,
+    fps: float | None = None,
+    drop_first_frame: bool = False,
+    contact: Sequence[str] | None = None,
+    characters: Sequence[str] | None = None,
+    force: bool = False,
+) -> Path:
+    """Write a sequence config for the motion ``files`` (one per character) and return its path.
+
+    ``files`` are stored as given: relative paths are looked up in the data directory at run
+    time, absolute ones used as they are. ``unit``: metres per file unit (CMU: 0.056444).
+    """
+    if not NAME.match(name):
+        raise ConfigError(
+            f"sequence name {name!r}: use letters, digits, '_' and '-' (at most 64), "
+            f"starting with a letter or digit"
+        )
+    if (conf_dir() / "sequence" / f"{name}.yaml").is_file():
+        raise ConfigError(f"sequence {name!r} is one of mcmr's own: choose another name")
+    if len(files) < 1:
+        raise ConfigError("a sequence needs at least one motion file")
+    for f in files:
+        if Path(f).suffix.lower() not in SUFFIXES:
+            raise ConfigError(f"{f}: not a motion file ({', '.join(SUFFIXES)})")
+        if ".." in Path(f).parts:
+            raise ConfigError(
+                f"{f}: '..' is not allowed; give a path in the data directory or an absolute path"
+            )
+    names = list(characters) if characters else [chr(ord("A") + i) for i in range(len(files))]
+    if len(names) != len(files) or len(set(names)) != len(names):
+        raise ConfigError(f"--names must give {len(files)} distinct character names, got {names}")
+    for n in names:
+        if not NAME.match(n):
+            raise ConfigError(f"character name {n!r}: use letters, digits, '_' and '-'")
+    if not (unit > 0):
+        raise ConfigError(f"--unit must be > 0, got {unit}")
+    if fps is not None and not (fps > 0):
+        raise ConfigError(f"--fps must be > 0, got {fps}")
+    if contact is not None and len(contact) != 2:
+        raise ConfigError(f"--contact takes two joint names (one per character), got {contact}")
+    root = Path(out_dir) if out_dir is not None else user_conf_dir()
+    path = root / "sequence" / f"{name}.yaml"
+    if path.exists() and not force:
+        raise ConfigError(f"{path} exists (use --force to replace it)")
+    cfg = {
+        "name": name,
+        "kind": "simple",
+        "characters": [{"name": n, "file": str(f)} for n, f in zip(names, files, strict=True)],
+        "unit": float(unit),
+        "drop_first_frame": bool(drop_first_frame),
+        "start": 0,
+        "stop": None,
+        "fps": fps,
+        "contact": list(contact) if contact else None,
+        "loop_to": None,
+        "interaction_threshold": None,
+        "contact_threshold": None,
+    }
+    header = f"# Written by `mcmr sequence add {name}`: a user's own capture (README).\n"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, header + OmegaConf.to_yaml(OmegaConf.create(cfg)))
+    return path
