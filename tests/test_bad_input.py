@@ -179,7 +179,7 @@ def test_non_converging_solve_is_reported(bad_data, tmp_path):
 @pytest.mark.parametrize(
     "overrides, needles",
     [
-        (["skeleton.foot_contact.joints=[]"], [r"skeleton\.foot_contact\.joints is empty"]),
+        # an empty skeleton.foot_contact.joints is inferred from the topology (test_topology)
         (["skeleton.foot_contact.joints=[LeftHeel]"], ["no joint 'LeftHeel'"]),
         (["skeleton.foot_contact.height_off=0.01"], [r"skeleton\.foot_contact\.height_off"]),
         (["skeleton.foot_contact.speed_on=-1"], [r"skeleton\.foot_contact\.speed_on"]),
