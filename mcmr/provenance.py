@@ -23,7 +23,9 @@ def _commit() -> str:
             check=True,
         ).stdout.strip()
         dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            # results/ is what the reproduce run itself rewrites: not a change of the code
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--",
+             ".", ":(exclude)results"],  # fmt: skip
             capture_output=True,
             text=True,
             check=True,
