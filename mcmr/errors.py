@@ -7,8 +7,8 @@ class McmrError(Exception):
     """Base class of every error mcmr raises on purpose (bad input, bad config, failed solve)."""
 
 
-class BvhError(McmrError):
-    """A BVH file cannot be read. The message names the file and line."""
+class FileFormatError(McmrError):
+    """A motion file cannot be read. The message names the file and line (``path:line: ...``)."""
 
     def __init__(self, path: str, line: int | None, message: str) -> None:
         where = f"{path}:{line}" if line is not None else str(path)
@@ -17,14 +17,12 @@ class BvhError(McmrError):
         self.line = line
 
 
-class AsfAmcError(McmrError):
-    """An ASF skeleton or AMC motion file cannot be read. The message names the file and line."""
+class BvhError(FileFormatError):
+    """A BVH file cannot be read."""
 
-    def __init__(self, path: str, line: int | None, message: str) -> None:
-        where = f"{path}:{line}" if line is not None else str(path)
-        super().__init__(f"{where}: {message}")
-        self.path = path
-        self.line = line
+
+class AsfAmcError(FileFormatError):
+    """An ASF skeleton or AMC motion file cannot be read."""
 
 
 class DataError(McmrError):
