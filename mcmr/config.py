@@ -14,6 +14,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from mcmr.contacts import FootContactSpec
+from mcmr.conventions import UP_AXES
 from mcmr.errors import ConfigError
 from mcmr.methods import Method
 from mcmr.metrics import MetricsSpec
@@ -39,6 +40,7 @@ class CharacterFile:
         start, stop: this file's frame range (None: the sequence's), e.g. to cut trials of
             different lengths to one.
         offset: (3,) metres added to every joint after loading: trials placed side by side.
+        up_axis: this file's up axis (None: the sequence's).
     """
 
     name: str = "?"
@@ -51,6 +53,7 @@ class CharacterFile:
     start: int | None = None
     stop: int | None = None
     offset: list[float] | None = None
+    up_axis: str | None = None
 
     def validate(self) -> None:
         key0 = f"sequence.characters[{self.name}]"
@@ -71,7 +74,7 @@ class CharacterFile:
 
         over: dict[str, Any] = {
             k: getattr(self, k)
-            for k in ("drop_first_frame", "unit", "source_fps", "start", "stop")
+            for k in ("drop_first_frame", "unit", "source_fps", "start", "stop", "up_axis")
             if getattr(self, k) is not None
         }
         if self.rename is not None:
@@ -89,6 +92,7 @@ class SequenceConfig:
     kind: str = "simple"
     characters: list[CharacterFile] = field(default_factory=list)
     unit: float = 1.0
+    up_axis: str = "y"
     drop_first_frame: bool = False
     start: int = 0
     stop: int | None = None
@@ -111,6 +115,11 @@ class SequenceConfig:
             c.validate()
         if self.unit <= 0:
             raise ConfigError(f"sequence.unit must be > 0, got {self.unit}")
+        for key, v in [("sequence.up_axis", self.up_axis)] + [
+            (f"sequence.characters[{c.name}].up_axis", c.up_axis) for c in self.characters
+        ]:
+            if v is not None and v not in UP_AXES:
+                raise ConfigError(f"{key} must be one of {UP_AXES}, got {v!r}")
         if self.fps is not None and self.fps <= 0:
             raise ConfigError(f"sequence.fps must be > 0, got {self.fps}")
         if self.start < 0 or (self.stop is not None and self.stop <= self.start):

@@ -7,7 +7,10 @@ Units
 
 Axes
     Right-handed world frame, +Y up (``UP_AXIS = 1``), the floor is the plane y = ``floor_height``
-    (0 by default), the ground plane is X-Z.
+    (0 by default), the ground plane is X-Z. A file captured with another up axis declares it
+    (``sequence.up_axis`` / ``characters[i].up_axis``: ``y`` or ``z``); the reader turns it into
+    this frame at the boundary (:func:`to_canonical`), so everything downstream (floor, metrics,
+    plots, export) sees +Y up. Exports are written in this frame.
 
 Arrays
     A motion is ``positions`` of shape ``(n_frames, n_joints, 3)``, float64, metres, with ``fps``.
@@ -47,3 +50,20 @@ MIN_DISTANCE_M: float = 1e-6
 """Distances below this are clamped when forming inverse-distance Laplacian weights."""
 
 POSITION_DTYPE = "float64"
+
+UP_AXES = ("y", "z")
+"""Up axes a capture may declare (right-handed frames)."""
+
+
+def to_canonical(up_axis: str):
+    """(3, 3) rotation from a right-handed frame with ``up_axis`` up to mcmr's (+Y up):
+    'z' maps (x, y, z) to (x, z, -y)."""
+    import numpy as np
+
+    if up_axis == "y":
+        return np.eye(3)
+    if up_axis == "z":
+        return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    from mcmr.errors import ConfigError
+
+    raise ConfigError(f"up_axis must be one of {UP_AXES}, got {up_axis!r}")

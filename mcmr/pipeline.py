@@ -42,6 +42,7 @@ RUN_CONFIG = "run_config.yaml"
 def load_options(seq: SequenceConfig) -> LoadOptions:
     return LoadOptions(
         unit=seq.unit,
+        up_axis=seq.up_axis,
         drop_first_frame=seq.drop_first_frame,
         start=seq.start,
         stop=seq.stop,

@@ -24,8 +24,17 @@ def _commit() -> str:
         ).stdout.strip()
         dirty = subprocess.run(
             # results/ is what the reproduce run itself rewrites: not a change of the code
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--",
-             ".", ":(exclude)results"],  # fmt: skip
+            [
+                "git",
+                "-C",
+                str(root),
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                ".",
+                ":(exclude)results",
+            ],  # fmt: skip
             capture_output=True,
             text=True,
             check=True,

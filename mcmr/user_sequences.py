@@ -14,6 +14,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from mcmr.compose import conf_dir, user_conf_dir
+from mcmr.conventions import UP_AXES
 from mcmr.errors import ConfigError
 from mcmr.io.atomic import atomic_write_text
 
@@ -31,6 +32,7 @@ def add_sequence(
     contact: Sequence[str] | None = None,
     characters: Sequence[str] | None = None,
     force: bool = False,
+    up_axis: str = "y",
 ) -> Path:
     """Write a sequence config for the motion ``files`` (one per character) and return its path.
 
@@ -59,6 +61,8 @@ def add_sequence(
     for n in names:
         if not NAME.match(n):
             raise ConfigError(f"character name {n!r}: use letters, digits, '_' and '-'")
+    if up_axis not in UP_AXES:
+        raise ConfigError(f"--up-axis must be one of {UP_AXES}, got {up_axis!r}")
     if not (unit > 0):
         raise ConfigError(f"--unit must be > 0, got {unit}")
     if fps is not None and not (fps > 0):
@@ -74,6 +78,7 @@ def add_sequence(
         "kind": "simple",
         "characters": [{"name": n, "file": str(f)} for n, f in zip(names, files, strict=True)],
         "unit": float(unit),
+        "up_axis": up_axis,
         "drop_first_frame": bool(drop_first_frame),
         "start": 0,
         "stop": None,

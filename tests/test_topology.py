@@ -10,7 +10,7 @@ from mcmr.pipeline import complete_skeleton, load_scene, solve
 from mcmr.topology import infer_parts
 
 EMPTY = [
-    "skeleton.stiffness={}", "skeleton.bone_class={}", "skeleton.spine=[]", "skeleton.feet=[]",
+    "~skeleton.stiffness", "~skeleton.bone_class", "skeleton.spine=[]", "skeleton.feet=[]",
     "skeleton.end_effectors=[]", "skeleton.knees=[]", "skeleton.elbows=[]",
     "skeleton.foot_contact.joints=[]",
 ]  # fmt: skip
@@ -21,6 +21,7 @@ def test_inferred_parts_equal_the_cmu_mb_config(data_dir, seq):
     run = compose_run_config(f"data_dir={data_dir}", f"sequence={seq}")
     scene = load_scene(run.sequence, run.skeleton, run.data_dir)
     empty = compose_run_config(f"data_dir={data_dir}", f"sequence={seq}", *EMPTY).skeleton
+    assert not empty.stiffness and not empty.bone_class and not empty.foot_contact.joints
     got, want = complete_skeleton(empty, scene), run.skeleton
     assert got.stiffness == dict(want.stiffness)
     assert got.bone_class == dict(want.bone_class)
@@ -36,6 +37,7 @@ def test_a_run_without_body_part_maps_equals_the_explicit_one(data_dir):
             "sequence.stop=60", "solver.morph_steps=4"]  # fmt: skip
     explicit = compose_run_config(*base)
     inferred = compose_run_config(*base, *EMPTY)
+    assert not inferred.skeleton.stiffness and not inferred.skeleton.knees
     scene = load_scene(explicit.sequence, explicit.skeleton, explicit.data_dir)
     a, _ = solve(explicit, scene)
     b, _ = solve(inferred, scene)

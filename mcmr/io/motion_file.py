@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mcmr.conventions import to_canonical
 from mcmr.errors import ConfigError
 from mcmr.io.asf import AsfAmcData, read_asf_amc
 from mcmr.io.bvh import BvhData, forward_kinematics, local_transforms, read_bvh, resample_transforms
@@ -30,6 +31,9 @@ class LoadOptions:
         drop_first_frame: drop row 0 (the cgspeed converter's added T-pose).
         start, stop: frame range [start, stop) in file frames after dropping row 0 (stop None: end).
         fps: resample to this rate (None: keep the file's).
+        up_axis: the file's up axis ('y' or 'z', right-handed): the root's transform is
+            turned into mcmr's +Y-up frame before forward kinematics
+            (:func:`mcmr.conventions.to_canonical`).
         source_fps: the file's own frame rate, overriding its header (BVH) or the default
             (AMC, which has none: 120 fps); None: the file's.
         rename: file joint name -> name used from then on (end sites ``<joint>_End`` follow
@@ -49,6 +53,7 @@ class LoadOptions:
     source_fps: float | None = None
     rename: Mapping[str, str] | None = None
     attach: Mapping[str, str] | None = None
+    up_axis: str = "y"
 
 
 MotionData = BvhData | AsfAmcData
@@ -195,6 +200,15 @@ def _fk(
         if not np.isclose(options.fps, fps, rtol=1e-6):
             rot, trans = resample_transforms(rot, trans, fps, options.fps)
         fps = float(options.fps)
+    if options.up_axis != "y":  # the whole skeleton turns with its root(s): offsets stay local
+        C = to_canonical(options.up_axis)
+        roots = np.flatnonzero(np.asarray(data.parents) < 0)
+        n, J = trans.shape[:2]
+        mats = rot.as_matrix().reshape(n, J, 3, 3)
+        mats[:, roots] = C @ mats[:, roots]
+        rot = type(rot).from_matrix(mats.reshape(-1, 3, 3))
+        trans = trans.copy()
+        trans[:, roots] = trans[:, roots] @ C.T
     positions, glob = forward_kinematics(data.parents, rot, trans)
     sel_parents, sel_offsets = _selection_tree(data, options, selection)
     skel, pos = select_joints(

@@ -1,0 +1,98 @@
+"""Another lab's conventions, declared in config: a Z-up, metre-unit BVH pair with non-CMU joint
+names (made here from the CMU high-five pair) retargets to the original pair's positions, with
+only the body parts inferred from the topology (no hand-written skeleton maps)."""
+
+import re
+
+import numpy as np
+import pytest
+from helpers import mcmr
+from scipy.spatial.transform import Rotation
+
+from mcmr.compose import compose_run_config
+from mcmr.conventions import CMU_UNIT_M, to_canonical
+from mcmr.pipeline import load_scene, solve
+
+EMPTY = [
+    "~skeleton.stiffness", "~skeleton.bone_class", "skeleton.spine=[]", "skeleton.feet=[]",
+    "skeleton.end_effectors=[]", "skeleton.knees=[]", "skeleton.elbows=[]",
+    "skeleton.foot_contact.joints=[]",
+]  # fmt: skip
+FINGERS = ("LeftFingerBase", "LThumb", "RightFingerBase", "RThumb")
+
+
+def _new(name: str) -> str:
+    return f"lab_{name.lower()}"
+
+
+def zup_metres_renamed(text: str) -> str:
+    """The BVH ``text`` (CMU units, +Y up, root channels Xp Yp Zp Zr Yr Xr) turned +Z up, in
+    metres, with every joint renamed."""
+    C = to_canonical("z").T  # +Y up -> +Z up
+    out, motion = [], False
+    for line in text.splitlines():
+        s = line.strip()
+        if motion and s and not s.startswith(("Frames", "Frame Time")):
+            v = np.array(s.split(), float)
+            p = C @ v[:3] * CMU_UNIT_M
+            R = C @ Rotation.from_euler("ZYX", v[3:6], degrees=True).as_matrix()
+            v[:3], v[3:6] = p, Rotation.from_matrix(R).as_euler("ZYX", degrees=True)
+            out.append(" ".join(f"{x:.10f}" for x in v))
+            continue
+        if s == "MOTION":
+            motion = True
+        m = re.match(r"(\s*)(ROOT|JOINT)\s+(\S+)", line)
+        if m:
+            line = f"{m.group(1)}{m.group(2)} {_new(m.group(3))}"
+        m = re.match(r"(\s*)OFFSET\s+(.*)", line)
+        if m:
+            off = np.array(m.group(2).split(), float) * CMU_UNIT_M
+            line = f"{m.group(1)}OFFSET " + " ".join(f"{x:.10f}" for x in off)
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+@pytest.fixture(scope="module")
+def pair(data_dir, tmp_path_factory):
+    root = tmp_path_factory.mktemp("lab")
+    (root / "data" / "lab").mkdir(parents=True)
+    for src, dst in (("20_11", "a"), ("21_11", "b")):
+        text = (data_dir / "cmu_cgspeed_mb2010" / f"{src}.bvh").read_text()
+        (root / "data" / "lab" / f"{dst}.bvh").write_text(zup_metres_renamed(text))
+    r = mcmr("sequence", "add", "lab_pair", "lab/a.bvh", "lab/b.bvh", "--unit", "1",
+             "--fps", "60", "--drop-first-frame", "--up-axis", "z", "--conf-dir",
+             str(root / "conf"))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    return root
+
+
+def _runs(data_dir, pair, *extra):
+    orig = compose_run_config(f"data_dir={data_dir}", *extra)
+    drop = "[" + ",".join(_new(f) for f in FINGERS) + "]"
+    lab = compose_run_config(
+        f"data_dir={pair / 'data'}", f"hydra.searchpath=[file://{pair / 'conf'}]",
+        "sequence=lab_pair", *EMPTY, f"skeleton.drop={drop}",
+        f"skeleton.end_sites=[{_new('Head')}]", *extra,
+    )  # fmt: skip
+    return orig, lab
+
+
+def test_zup_metre_renamed_pair_reads_as_the_original(data_dir, pair):
+    orig, lab = _runs(data_dir, pair)
+    a = load_scene(orig.sequence, orig.skeleton, orig.data_dir)
+    b = load_scene(lab.sequence, lab.skeleton, lab.data_dir)
+    assert b.joint_names == tuple(_new(n) if not n.endswith("_End") else
+                                  _new(n[:-4]) + "_End" for n in a.joint_names)  # fmt: skip
+    assert np.abs(a.positions - b.positions).max() < 1e-6  # metres
+
+
+@pytest.mark.parametrize("method", ["db_ws", "mcmr"])
+def test_zup_metre_renamed_pair_retargets_to_the_same_positions(data_dir, pair, method):
+    extra = (f"method={method}", "target.scales=[2.0,1.0]", "sequence.stop=80")
+    orig, lab = _runs(data_dir, pair, *extra)
+    a = load_scene(orig.sequence, orig.skeleton, orig.data_dir)
+    b = load_scene(lab.sequence, lab.skeleton, lab.data_dir)
+    ra, _ = solve(orig, a)
+    rb, _ = solve(lab, b)
+    assert rb.stats["converged"]
+    assert np.abs(ra.positions - rb.positions).max() < 1e-5
