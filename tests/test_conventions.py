@@ -96,3 +96,22 @@ def test_zup_metre_renamed_pair_retargets_to_the_same_positions(data_dir, pair, 
     rb, _ = solve(lab, b)
     assert rb.stats["converged"]
     assert np.abs(ra.positions - rb.positions).max() < 1e-5
+
+
+def test_frame_time_override_for_a_file_that_states_the_wrong_rate(data_dir):
+    """``source_fps`` replaces the header's rate (CMU 60_01's cgspeed header says 120 fps for
+    a 60 fps capture): the same rows, played at the declared rate, then resampled from it."""
+    from mcmr.io.motion_file import LoadOptions, load_motion
+
+    path = data_dir / "cmu_cgspeed_mb2010" / "20_11.bvh"
+    base = LoadOptions(unit=CMU_UNIT_M, drop_first_frame=True)
+    as_is = load_motion(path, base)
+    declared = load_motion(path, LoadOptions(unit=CMU_UNIT_M, drop_first_frame=True,
+                                             source_fps=60.0))  # fmt: skip
+    assert as_is.fps == 120.0 and declared.fps == 60.0
+    np.testing.assert_array_equal(as_is.positions, declared.positions)
+    # resampled to 30 fps from the declared 60: every other row (232 rows -> 116)
+    half = load_motion(path, LoadOptions(unit=CMU_UNIT_M, drop_first_frame=True,
+                                         source_fps=60.0, fps=30.0))  # fmt: skip
+    assert half.positions.shape[0] == 116
+    np.testing.assert_allclose(half.positions, as_is.positions[::2], atol=1e-9)
