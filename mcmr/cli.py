@@ -128,6 +128,7 @@ def _sequence(args: list[str]) -> int:
     a.add_argument("--unit", type=float, default=1.0, help="metres per file unit (CMU: 0.056444)")
     a.add_argument("--fps", type=float, help="resample to this rate")
     a.add_argument("--up-axis", choices=("y", "z"), default="y", help="the capture's up axis")
+    a.add_argument("--handedness", choices=("right", "left"), default="right")
     a.add_argument("--drop-first-frame", action="store_true", help="row 0 is a T-pose")
     a.add_argument("--contact", nargs=2, metavar="JOINT", help="contact joints, one per character")
     a.add_argument("--names", nargs="+", help="character names (default A, B, ...)")
@@ -136,7 +137,7 @@ def _sequence(args: list[str]) -> int:
     ns = p.parse_args(args)
     path = add_sequence(
         ns.name, ns.files, ns.conf_dir, ns.unit, ns.fps, ns.drop_first_frame, ns.contact,
-        ns.names, ns.force, ns.up_axis,
+        ns.names, ns.force, ns.up_axis, ns.handedness,
     )  # fmt: skip
     print(path)
     if ns.conf_dir:

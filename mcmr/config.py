@@ -14,7 +14,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from mcmr.contacts import FootContactSpec
-from mcmr.conventions import UP_AXES
+from mcmr.conventions import HANDEDNESS, UP_AXES
 from mcmr.errors import ConfigError
 from mcmr.methods import Method
 from mcmr.metrics import MetricsSpec
@@ -40,7 +40,7 @@ class CharacterFile:
         start, stop: this file's frame range (None: the sequence's), e.g. to cut trials of
             different lengths to one.
         offset: (3,) metres added to every joint after loading: trials placed side by side.
-        up_axis: this file's up axis (None: the sequence's).
+        up_axis, handedness: this file's up axis and handedness (None: the sequence's).
     """
 
     name: str = "?"
@@ -54,6 +54,7 @@ class CharacterFile:
     stop: int | None = None
     offset: list[float] | None = None
     up_axis: str | None = None
+    handedness: str | None = None
 
     def validate(self) -> None:
         key0 = f"sequence.characters[{self.name}]"
@@ -74,7 +75,15 @@ class CharacterFile:
 
         over: dict[str, Any] = {
             k: getattr(self, k)
-            for k in ("drop_first_frame", "unit", "source_fps", "start", "stop", "up_axis")
+            for k in (
+                "drop_first_frame",
+                "unit",
+                "source_fps",
+                "start",
+                "stop",
+                "up_axis",
+                "handedness",
+            )  # fmt: skip
             if getattr(self, k) is not None
         }
         if self.rename is not None:
@@ -93,6 +102,7 @@ class SequenceConfig:
     characters: list[CharacterFile] = field(default_factory=list)
     unit: float = 1.0
     up_axis: str = "y"
+    handedness: str = "right"
     drop_first_frame: bool = False
     start: int = 0
     stop: int | None = None
@@ -120,6 +130,11 @@ class SequenceConfig:
         ]:
             if v is not None and v not in UP_AXES:
                 raise ConfigError(f"{key} must be one of {UP_AXES}, got {v!r}")
+        for key, v in [("sequence.handedness", self.handedness)] + [
+            (f"sequence.characters[{c.name}].handedness", c.handedness) for c in self.characters
+        ]:
+            if v is not None and v not in HANDEDNESS:
+                raise ConfigError(f"{key} must be one of {HANDEDNESS}, got {v!r}")
         if self.fps is not None and self.fps <= 0:
             raise ConfigError(f"sequence.fps must be > 0, got {self.fps}")
         if self.start < 0 or (self.stop is not None and self.stop <= self.start):

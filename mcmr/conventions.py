@@ -8,9 +8,10 @@ Units
 Axes
     Right-handed world frame, +Y up (``UP_AXIS = 1``), the floor is the plane y = ``floor_height``
     (0 by default), the ground plane is X-Z. A file captured with another up axis declares it
-    (``sequence.up_axis`` / ``characters[i].up_axis``: ``y`` or ``z``); the reader turns it into
-    this frame at the boundary (:func:`to_canonical`), so everything downstream (floor, metrics,
-    plots, export) sees +Y up. Exports are written in this frame.
+    (``sequence.up_axis`` / ``characters[i].up_axis``: ``y`` or ``z``), and a left-handed one its
+    ``handedness``; the reader turns it into this frame at the boundary (mirror in x, then
+    :func:`to_canonical`), so everything downstream (floor, metrics, plots, export) sees a
+    right-handed +Y-up frame. Exports are written in this frame.
 
 Arrays
     A motion is ``positions`` of shape ``(n_frames, n_joints, 3)``, float64, metres, with ``fps``.
@@ -52,7 +53,13 @@ MIN_DISTANCE_M: float = 1e-6
 POSITION_DTYPE = "float64"
 
 UP_AXES = ("y", "z")
-"""Up axes a capture may declare (right-handed frames)."""
+"""Up axes a capture may declare."""
+
+HANDEDNESS = ("right", "left")
+"""Handedness a capture may declare; a left-handed one is mirrored in x at the boundary."""
+
+MIRROR_X = ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+"""The mirror that turns a left-handed frame into a right-handed one (x -> -x)."""
 
 
 def to_canonical(up_axis: str):

@@ -43,6 +43,7 @@ def load_options(seq: SequenceConfig) -> LoadOptions:
     return LoadOptions(
         unit=seq.unit,
         up_axis=seq.up_axis,
+        handedness=seq.handedness,
         drop_first_frame=seq.drop_first_frame,
         start=seq.start,
         stop=seq.stop,

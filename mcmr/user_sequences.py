@@ -14,7 +14,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from mcmr.compose import conf_dir, user_conf_dir
-from mcmr.conventions import UP_AXES
+from mcmr.conventions import HANDEDNESS, UP_AXES
 from mcmr.errors import ConfigError
 from mcmr.io.atomic import atomic_write_text
 
@@ -33,6 +33,7 @@ def add_sequence(
     characters: Sequence[str] | None = None,
     force: bool = False,
     up_axis: str = "y",
+    handedness: str = "right",
 ) -> Path:
     """Write a sequence config for the motion ``files`` (one per character) and return its path.
 
@@ -63,6 +64,8 @@ def add_sequence(
             raise ConfigError(f"character name {n!r}: use letters, digits, '_' and '-'")
     if up_axis not in UP_AXES:
         raise ConfigError(f"--up-axis must be one of {UP_AXES}, got {up_axis!r}")
+    if handedness not in HANDEDNESS:
+        raise ConfigError(f"--handedness must be one of {HANDEDNESS}, got {handedness!r}")
     if not (unit > 0):
         raise ConfigError(f"--unit must be > 0, got {unit}")
     if fps is not None and not (fps > 0):
@@ -79,6 +82,7 @@ def add_sequence(
         "characters": [{"name": n, "file": str(f)} for n, f in zip(names, files, strict=True)],
         "unit": float(unit),
         "up_axis": up_axis,
+        "handedness": handedness,
         "drop_first_frame": bool(drop_first_frame),
         "start": 0,
         "stop": None,

@@ -115,3 +115,40 @@ def test_frame_time_override_for_a_file_that_states_the_wrong_rate(data_dir):
                                          source_fps=60.0, fps=30.0))  # fmt: skip
     assert half.positions.shape[0] == 116
     np.testing.assert_allclose(half.positions, as_is.positions[::2], atol=1e-9)
+
+
+def left_handed(text: str) -> str:
+    """The same motion written in a left-handed frame (x mirrored): offsets and the root's x
+    position negated, and every joint's Z and Y rotation channels (cgspeed order Z Y X)."""
+    out, motion = [], False
+    for line in text.splitlines():
+        s = line.strip()
+        if motion and s and not s.startswith(("Frames", "Frame Time")):
+            v = np.array(s.split(), float)
+            v[0] = -v[0]
+            v[3::3], v[4::3] = -v[3::3], -v[4::3]  # each joint: Zrot, Yrot, Xrot
+            out.append(" ".join(f"{x:.6f}" for x in v))
+            continue
+        if s == "MOTION":
+            motion = True
+        m = re.match(r"(\s*)OFFSET\s+(\S+)\s+(\S+)\s+(\S+)", line)
+        if m:
+            line = f"{m.group(1)}OFFSET {-float(m.group(2)):.6f} {m.group(3)} {m.group(4)}"
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
+def test_left_handed_file_reads_as_the_right_handed_original(data_dir, tmp_path):
+    from mcmr.io.motion_file import LoadOptions, load_motion
+
+    src = data_dir / "cmu_cgspeed_mb2010" / "20_11.bvh"
+    mirrored = tmp_path / "left.bvh"
+    mirrored.write_text(left_handed(src.read_text()))
+    opts = LoadOptions(unit=CMU_UNIT_M, drop_first_frame=True)
+    a = load_motion(src, opts)
+    b = load_motion(mirrored, LoadOptions(unit=CMU_UNIT_M, drop_first_frame=True,
+                                          handedness="left"))  # fmt: skip
+    assert np.abs(a.positions - b.positions).max() < 1e-5
+    # read as right-handed, the mirrored file is the mirror image, not the motion
+    c = load_motion(mirrored, opts)
+    assert np.abs(a.positions - c.positions).max() > 0.1

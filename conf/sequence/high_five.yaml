@@ -8,7 +8,8 @@ characters:
   - name: B
     file: cmu_cgspeed_mb2010/21_11.bvh
 unit: 0.056444        # metres per file unit (CMU units; cm: 0.01, inch: 0.0254, m: 1)
-up_axis: y            # the capture's up axis: y or z (right-handed; read into +Y up)
+up_axis: y            # the capture's up axis: y or z (read into +Y up)
+handedness: right     # right | left (a left-handed capture is mirrored in x when read)
 drop_first_frame: true  # row 0 is the converter's T-pose
 start: 0              # file frames [start, stop) after dropping row 0
 stop: null

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mcmr.conventions import to_canonical
+from mcmr.conventions import HANDEDNESS, MIRROR_X, to_canonical
 from mcmr.errors import ConfigError
 from mcmr.io.asf import AsfAmcData, read_asf_amc
 from mcmr.io.bvh import BvhData, forward_kinematics, local_transforms, read_bvh, resample_transforms
@@ -31,9 +31,11 @@ class LoadOptions:
         drop_first_frame: drop row 0 (the cgspeed converter's added T-pose).
         start, stop: frame range [start, stop) in file frames after dropping row 0 (stop None: end).
         fps: resample to this rate (None: keep the file's).
-        up_axis: the file's up axis ('y' or 'z', right-handed): the root's transform is
-            turned into mcmr's +Y-up frame before forward kinematics
-            (:func:`mcmr.conventions.to_canonical`).
+        up_axis: the file's up axis ('y' or 'z'): the root's transform is turned into mcmr's
+            +Y-up frame before forward kinematics (:func:`mcmr.conventions.to_canonical`).
+        handedness: 'right', or 'left': every local transform is mirrored in x first
+            (rotations conjugated by the mirror, offsets and translations mirrored), so the
+            motion is the same motion in a right-handed frame, with proper rotations.
         source_fps: the file's own frame rate, overriding its header (BVH) or the default
             (AMC, which has none: 120 fps); None: the file's.
         rename: file joint name -> name used from then on (end sites ``<joint>_End`` follow
@@ -54,6 +56,7 @@ class LoadOptions:
     rename: Mapping[str, str] | None = None
     attach: Mapping[str, str] | None = None
     up_axis: str = "y"
+    handedness: str = "right"
 
 
 MotionData = BvhData | AsfAmcData
@@ -93,6 +96,8 @@ def _selection_tree(
     joint hangs from its target with a zero offset, so it merges into it as coincident."""
     parents = np.asarray(data.parents, dtype=np.int64)
     off = np.asarray(data.offsets, dtype=np.float64) * options.unit
+    if options.handedness == "left":
+        off = off @ np.asarray(MIRROR_X)
     if not options.attach:
         return parents, off
     if not selection.merge_coincident:
@@ -159,6 +164,8 @@ def source_frames(
         kids = np.flatnonzero(data.parents == j)
         if len(kids):
             leaf[k] = data.offsets[kids[0]] * options.unit
+            if options.handedness == "left":
+                leaf[k] = leaf[k] @ np.asarray(MIRROR_X)
     return SourceFrames(
         motion=motion,
         joint_frames=glob[:, idx],
@@ -200,6 +207,15 @@ def _fk(
         if not np.isclose(options.fps, fps, rtol=1e-6):
             rot, trans = resample_transforms(rot, trans, fps, options.fps)
         fps = float(options.fps)
+    if options.handedness == "left":
+        M = np.asarray(MIRROR_X)
+        n, J = trans.shape[:2]
+        mats = M @ rot.as_matrix().reshape(n, J, 3, 3) @ M
+        rot = type(rot).from_matrix(mats.reshape(-1, 3, 3))
+        trans = trans @ M
+    elif options.handedness != "right":
+        raise ConfigError(f"{where}: handedness must be one of {HANDEDNESS}, got "
+                          f"{options.handedness!r}")  # fmt: skip
     if options.up_axis != "y":  # the whole skeleton turns with its root(s): offsets stay local
         C = to_canonical(options.up_axis)
         roots = np.flatnonzero(np.asarray(data.parents) < 0)
