@@ -100,3 +100,45 @@ def test_missing_file_error_names_file_and_fetch(tmp_path, monkeypatch):
         DataError, match=r"'cmu_cgspeed_mb2010/20_11.bvh' not found.*mcmr data fetch"
     ):
         locate("cmu_cgspeed_mb2010/20_11.bvh")
+
+
+@pytest.mark.parametrize("name", ["cmu_cgspeed_mb2010/20_11.bvh", "cmu_cgspeed_mb2010/22_20.bvh"])
+def test_tampered_same_size_file_of_a_default_sequence_is_refused(served, tmp_path, name):
+    """Every file's hash is enforced, also where upstream published none (the reference copy's,
+    shared SHA256SUMS): a same-size tampered 20_11.bvh is an error and nothing is installed."""
+    url, root = served
+    raw = bytearray((root / name).read_bytes())
+    raw[500] ^= 1
+    (root / name).write_bytes(bytes(raw))
+    dest = tmp_path / "data"
+    assert main(["data", "fetch", "--mirror", url, "--data-dir", str(dest)]) == 1
+    assert not (dest / name).exists() and not list(dest.rglob("*.part"))
+
+
+def test_download_stops_at_the_pinned_size(served, tmp_path):
+    url, root = served
+    victim = MANIFEST[0]
+    with open(root / victim.path, "ab") as f:
+        f.write(b"\0" * (50 << 20))  # a hostile mirror: 50 MiB more than the pinned size
+    with pytest.raises(DataError, match="longer than the pinned"):
+        fetch(tmp_path / "d", mirror=url, log=lambda s: None)
+    assert not list((tmp_path / "d").rglob("*.part"))
+    assert not (tmp_path / "d" / victim.path).exists()
+
+
+def test_https_to_http_redirect_is_refused():
+    import urllib.request
+
+    from mcmr.io.data import _NoDowngrade
+
+    req = urllib.request.Request("https://example.org/a.bvh")
+    with pytest.raises(DataError, match="refused redirect"):
+        _NoDowngrade().redirect_request(req, None, 302, "Found", {}, "http://example.org/a.bvh")
+
+
+def test_every_manifest_file_has_the_shared_sha256(data_dir):
+    sums = dict(
+        reversed(line.split()) for line in (data_dir / "SHA256SUMS").read_text().splitlines()
+    )
+    for e in MANIFEST:
+        assert e.sha256 == sums[e.path], e.path

@@ -33,16 +33,14 @@ class DataFile:
         path: path inside the data directory.
         url: pinned upstream URL (a fixed commit).
         size: exact size in bytes.
-        sha256: upstream SHA-256 where it is known (verified); a mismatch is an error.
-        copy_sha256: SHA-256 of the copy described in SOURCES.md where upstream's is not known;
-            a mismatch is reported as a warning (upstream was never hash-verified).
+        sha256: the pinned SHA-256 (shared SHA256SUMS: upstream's where it was verified, else
+            the reference copy's); a mismatch is an error and nothing is installed.
     """
 
     path: str
     url: str
     size: int
-    sha256: str | None = None
-    copy_sha256: str | None = None
+    sha256: str
 
 
 MANIFEST: tuple[DataFile, ...] = (
@@ -62,25 +60,25 @@ MANIFEST: tuple[DataFile, ...] = (
         "cmu_cgspeed_mb2010/20_11.bvh",
         f"{_UPSTREAM}/e0cd4c298d3288de769bd4859787edc444a2ec31/20/20_11.bvh",
         179480,
-        copy_sha256="61f2179bdca4f8114acdb1965f6eca872161734157aa805c81dd95d9edc13d51",
+        sha256="61f2179bdca4f8114acdb1965f6eca872161734157aa805c81dd95d9edc13d51",
     ),
     DataFile(
         "cmu_cgspeed_mb2010/21_11.bvh",
         f"{_UPSTREAM}/62ac0fb0ec43cff2bf66426928f4fa6682d4bbdc/021/21_11.bvh",
         177897,
-        copy_sha256="99afb552558aff124574f4b1193b5e155883b05370b5fde67e5e57a0ccd00c16",
+        sha256="99afb552558aff124574f4b1193b5e155883b05370b5fde67e5e57a0ccd00c16",
     ),
     DataFile(
         "cmu_cgspeed_mb2010/22_20.bvh",
         f"{_UPSTREAM}/1eb6cbdd0db2ae3f8ae76c8f39c9282b90ebe635/cmuconvert-mb2-20-29/22/22_20.bvh",
         291274,
-        copy_sha256="e24e2c1a41e6de5d26b8febe0ab723ed60a923e4b43233df9f290b9691a1bfeb",
+        sha256="e24e2c1a41e6de5d26b8febe0ab723ed60a923e4b43233df9f290b9691a1bfeb",
     ),
     DataFile(
         "cmu_cgspeed_mb2010/23_20.bvh",
         f"{_UPSTREAM}/62ac0fb0ec43cff2bf66426928f4fa6682d4bbdc/023/23_20.bvh",
         292512,
-        copy_sha256="02da200426abaf04243fa052e772476eeabaa3e44341afddb48aac02af50a125",
+        sha256="02da200426abaf04243fa052e772476eeabaa3e44341afddb48aac02af50a125",
     ),
     # CMU's original ASF/AMC files (byte-identical to the copies in SOURCES.md): hash enforced.
     DataFile(
@@ -139,28 +137,38 @@ def sha256_of(path: Path) -> str:
     return h.hexdigest()
 
 
-def _check(entry: DataFile, path: Path, where: str) -> str | None:
-    """Raise on a size or verified-hash mismatch; return a warning for an unverified mismatch."""
+def _check(entry: DataFile, path: Path, where: str) -> None:
+    """Raise on a size or hash mismatch."""
     size = path.stat().st_size
     if size != entry.size:
         raise DataError(f"{entry.path} from {where}: {size} bytes, expected {entry.size}")
     digest = sha256_of(path)
-    if entry.sha256 and digest != entry.sha256:
+    if digest != entry.sha256:
         raise DataError(
             f"{entry.path} from {where}: SHA-256 {digest} does not match the pinned {entry.sha256}"
         )
-    if entry.copy_sha256 and digest != entry.copy_sha256:
-        return (
-            f"{entry.path}: SHA-256 {digest} differs from the copy described in SOURCES.md "
-            f"({entry.copy_sha256}); upstream has no published hash, so this is not an error"
-        )
-    return None
 
 
-def _download(url: str, dest: Path, timeout: float) -> None:
+class _NoDowngrade(urllib.request.HTTPRedirectHandler):
+    """Follow redirects, but never from https to anything else."""
+
+    def redirect_request(self, req, fp, code, msg, headers, newurl):
+        if req.full_url.startswith("https://") and not newurl.startswith("https://"):
+            raise DataError(f"download of {req.full_url}: refused redirect to {newurl} (not https)")
+        return super().redirect_request(req, fp, code, msg, headers, newurl)
+
+
+def _download(url: str, dest: Path, timeout: float, size: int) -> None:
+    """Stream ``url`` into ``dest``, stopping as soon as it is longer than ``size`` bytes."""
+    opener = urllib.request.build_opener(_NoDowngrade)
     try:
-        with urllib.request.urlopen(url, timeout=timeout) as r, open(dest, "wb") as f:
-            shutil.copyfileobj(r, f)
+        with opener.open(url, timeout=timeout) as r, open(dest, "wb") as f:
+            got = 0
+            while chunk := r.read(min(1 << 16, size + 1 - got)):
+                got += len(chunk)
+                if got > size:
+                    raise DataError(f"download of {url}: longer than the pinned {size} bytes")
+                f.write(chunk)
     except urllib.error.HTTPError as e:
         raise DataError(f"download of {url} failed: HTTP {e.code} {e.reason}") from None
     except (urllib.error.URLError, OSError, TimeoutError) as e:
@@ -186,8 +194,10 @@ def fetch(
         mirror: download from ``mirror/<path>`` instead of the pinned upstream URLs.
         force: replace files that are already present and valid.
 
-    Each file is written to a temporary name, checked (size, SHA-256) and only then renamed, so
-    a failed fetch never leaves a file that looks complete.
+    Each file is streamed to a temporary name (a download stops as soon as it is longer than
+    the pinned size; a redirect from https to http is refused), checked (size, SHA-256, both
+    pinned for every file) and only then renamed, so a failed fetch never leaves a file that
+    looks complete.
     """
     root = resolve_data_dir(data_dir)
     out = []
@@ -195,10 +205,10 @@ def fetch(
         dest = root / entry.path
         if dest.is_file() and not force:
             try:
-                warn = _check(entry, dest, str(dest))
+                _check(entry, dest, str(dest))
             except DataError as e:
                 raise DataError(f"{e}; remove it or pass --force to fetch it again") from None
-            log(f"ok       {entry.path} (already present)" + (f"; warning: {warn}" if warn else ""))
+            log(f"ok       {entry.path} (already present)")
             out.append(dest)
             continue
         if source_dir is not None:
@@ -209,14 +219,14 @@ def fetch(
         else:
             where = f"{mirror.rstrip('/')}/{entry.path}" if mirror else entry.url
 
-        def w(tmp: str, entry=entry, where=where) -> str | None:
+        def w(tmp: str, entry=entry, where=where) -> None:
             if source_dir is not None:
                 shutil.copyfile(where, tmp)
             else:
-                _download(where, Path(tmp), timeout)
-            return _check(entry, Path(tmp), where)  # raises on a bad file: dest untouched
+                _download(where, Path(tmp), timeout, entry.size)
+            _check(entry, Path(tmp), where)  # raises on a bad file: dest untouched
 
-        warn = atomic_write(dest, w)
-        log(f"fetched  {entry.path} <- {where}" + (f"; warning: {warn}" if warn else ""))
+        atomic_write(dest, w)
+        log(f"fetched  {entry.path} <- {where}")
         out.append(dest)
     return out
