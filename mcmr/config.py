@@ -7,6 +7,7 @@ in the dataclasses' ``__post_init__``.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,6 +22,9 @@ from mcmr.metrics import MetricsSpec
 from mcmr.solve.settings import SolverConfig
 from mcmr.stiffness import STIFFNESS_CLASSES
 from mcmr.threads import DEFAULT_BLAS_THREADS
+
+SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+"""Names that become file names (characters): no path separators, no dots."""
 
 
 @dataclass
@@ -58,6 +62,11 @@ class CharacterFile:
 
     def validate(self) -> None:
         key0 = f"sequence.characters[{self.name}]"
+        if not SAFE_NAME.match(self.name):
+            raise ConfigError(
+                f"sequence.characters: name {self.name!r} must be letters, digits, '_' or '-' "
+                f"(at most 64; it names the exported files)"
+            )
         for key in ("unit", "source_fps"):
             v = getattr(self, key)
             if v is not None and not v > 0:

@@ -78,7 +78,10 @@ def export_run(
     files = []
     for c, (ch, src) in enumerate(zip(run.sequence.characters, srcs, strict=True)):
         pos = z["positions"][:, z["character"] == c]
-        files.append(write_bvh(out / f"{ch.name}.bvh", pos, src, fps, unit))
+        target = (out / f"{ch.name}.bvh").resolve()
+        if target.parent != out.resolve():  # the name is checked at the config gate too
+            raise DataError(f"{run_dir}: character name {ch.name!r} would write outside {out}")
+        files.append(write_bvh(target, pos, src, fps, unit))
     files.append(
         write_positions_csv(
             out / "positions.csv",

@@ -15,7 +15,7 @@ from typing import Any
 
 from mcmr.config import RunConfig
 from mcmr.errors import McmrError
-from mcmr.io.atomic import write_json
+from mcmr.io.atomic import remove_stale_parts, write_json
 from mcmr.pipeline import METRICS_JSON, STATUS_JSON, run_to_dir, write_failure
 from mcmr.scene import Scene
 
@@ -69,6 +69,7 @@ def run_job(
     if resume and is_complete(out, overrides):
         return JobOutcome("skipped", out)
     out.mkdir(parents=True, exist_ok=True)
+    remove_stale_parts(out)  # an interrupted earlier attempt's temporary files
     write_json(out / STATUS_JSON, {"status": "running", "overrides": overrides})
     try:
         if config_error is not None:

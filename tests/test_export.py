@@ -207,3 +207,18 @@ def test_export_of_a_run_whose_character_comes_from_asf_amc(data_dir, tmp_path):
     assert len(names) == 21 and "Neck" in names
     idx = [list(d.names).index(n) for n in names]
     assert np.abs(pos[:, idx] - want).max() <= 1e-6
+
+
+def test_export_refuses_a_character_name_that_leaves_the_export_folder(giant, tmp_path):
+    """A crafted job directory (character renamed to a path) writes nothing outside export/."""
+    import shutil
+
+    job = tmp_path / "crafted" / "job"
+    shutil.copytree(giant, job, ignore=shutil.ignore_patterns("export"))
+    cfg = (job / "run_config.yaml").read_text()
+    assert "name: A\n" in cfg
+    (job / "run_config.yaml").write_text(cfg.replace("name: A\n", "name: ../../evil\n", 1))
+    r = mcmr("export", str(job))
+    assert r.returncode == 1 and "name '../../evil' must be letters" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert not list(tmp_path.rglob("evil*")) and not (job / "export").exists()

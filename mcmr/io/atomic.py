@@ -1,7 +1,8 @@
 """Atomic file writes: a reader sees the old file or the complete new one, never a partial one.
 
 Every output of the project (job files, reports, exports, fetched data) is written through
-:func:`atomic_write`: into a temporary file beside the target, then renamed over it.
+:func:`atomic_write`: into a temporary file beside the target, flushed to disk (fsync), renamed
+over it, and the directory flushed too, so a file that says ``ok`` survives a power cut.
 """
 
 from __future__ import annotations
@@ -15,8 +16,38 @@ from typing import Any
 
 import numpy as np
 
-_UMASK = os.umask(0)
-os.umask(_UMASK)
+PART_SUFFIX = ".part"
+
+
+def process_umask() -> int:
+    """The process's umask, read without changing it (``/proc/self/status``); where that is
+    not available, 0o022."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    return 0o022
+
+
+def _fsync_dir(directory: Path) -> None:
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:  # a platform without directory fds: nothing more can be done
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def remove_stale_parts(directory: Path) -> list[Path]:
+    """Remove temporary files an interrupted write left in ``directory``; returns them."""
+    stale = list(Path(directory).glob(f".*{PART_SUFFIX}"))
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale
 
 
 def atomic_write(path: Path, write: Callable[[str], Any]) -> Any:
@@ -24,12 +55,15 @@ def atomic_write(path: Path, write: Callable[[str], Any]) -> Any:
     ``write`` returned. If ``write`` raises, ``path`` is untouched and the temporary removed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=PART_SUFFIX)
     os.close(fd)
-    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the usual permissions
+    os.chmod(tmp, 0o666 & ~process_umask())  # mkstemp makes 0600: the usual permissions
     try:
         out = write(tmp)
+        with open(tmp, "rb+") as f:  # the content on disk before the name points at it
+            os.fsync(f.fileno())
         os.replace(tmp, path)
+        _fsync_dir(path.parent)  # and the rename itself
         return out
     finally:
         Path(tmp).unlink(missing_ok=True)
