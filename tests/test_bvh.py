@@ -147,3 +147,41 @@ def test_rounded_frame_time_snaps_to_integer_rate():
     assert d.fps == 120.0
     d = parse_bvh(SYNTH.replace("Frame Time: 0.5", "Frame Time: 0.0123"), "odd.bvh")
     assert d.fps == pytest.approx(1 / 0.0123)
+
+
+def _chain_bvh(depth: int) -> str:
+    lines = [
+        "HIERARCHY",
+        "ROOT j0",
+        "{",
+        "  OFFSET 0 0 0",
+        "  CHANNELS 3 Xposition Yposition Zposition",
+    ]
+    for k in range(1, depth):
+        lines += [f"JOINT j{k}", "{", "OFFSET 0 1 0", "CHANNELS 3 Zrotation Yrotation Xrotation"]
+    lines += ["}"] * depth
+    n_ch = 3 + 3 * (depth - 1)
+    lines += ["MOTION", "Frames: 1", "Frame Time: 0.0333333", " ".join(["0"] * n_ch)]
+    return "\n".join(lines) + "\n"
+
+
+def test_deep_nesting_is_a_bvh_error_with_file_and_line_not_a_recursion_error():
+    from mcmr.io.bvh import MAX_DEPTH
+
+    ok = parse_bvh(_chain_bvh(200), "deep.bvh")  # deeper than any body, within the limit
+    assert len(ok.names) == 200 and ok.parents[199] == 198
+    with pytest.raises(BvhError, match=rf"deep\.bvh:\d+: joints nested deeper than {MAX_DEPTH}"):
+        parse_bvh(_chain_bvh(1000), "deep.bvh")
+
+
+def test_many_joints_parse_with_unique_names():
+    body = ["HIERARCHY", "ROOT r", "{", "OFFSET 0 0 0", "CHANNELS 3 Xposition Yposition Zposition"]
+    n = 20000
+    for k in range(n):
+        body += [f"JOINT k{k}", "{", "OFFSET 0 1 0", "End Site", "{", "OFFSET 0 1 0", "}", "}"]
+    body += ["}", "MOTION", "Frames: 1", "Frame Time: 0.0333333", "0 0 0"]
+    d = parse_bvh("\n".join(body) + "\n", "wide.bvh")
+    assert len(d.names) == 1 + 2 * n and len(set(d.names)) == len(d.names)
+    dup = "\n".join(body).replace("JOINT k7\n", "JOINT k3\n", 1)
+    with pytest.raises(BvhError, match="duplicate joint name 'k3'"):
+        parse_bvh(dup + "\n", "wide.bvh")

@@ -98,6 +98,10 @@ def _floats(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> lis
     return vals
 
 
+MAX_DEPTH = 256
+"""Deepest joint nesting a BVH file may have (a human skeleton needs about 10)."""
+
+
 def parse_bvh(text: str, path: str = "<string>") -> BvhData:
     """Parse BVH text. Raises :class:`BvhError` naming the file and line on malformed input."""
     lines = _Lines(text, path)
@@ -111,17 +115,22 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhData:
     channels: list[tuple[str, ...]] = []
     end_site: list[bool] = []
 
-    def parse_joint(kind_line: int, name: str, parent: int, is_end: bool) -> None:
+    taken: set[str] = set()
+
+    def open_joint(kind_line: int, name: str, parent: int, is_end: bool) -> list:
+        """Register a joint and read its '{'; returns its parse frame [index, name, is_end,
+        line, seen OFFSET]."""
         idx = len(names)
         if is_end:
             base = f"{names[parent]}_End"
             name, k = base, 1
-            while name in names:
+            while name in taken:
                 k += 1
                 name = f"{base}{k}"
-        elif name in names:
+        elif name in taken:
             raise lines.fail(kind_line, f"duplicate joint name {name!r}")
         names.append(name)
+        taken.add(name)
         parents.append(parent)
         offsets.append([0.0, 0.0, 0.0])
         channels.append(())
@@ -129,15 +138,24 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhData:
         no, toks = lines.next("'{'")
         if toks != ["{"]:
             raise lines.fail(no, f"expected '{{' after joint {name!r}, got {' '.join(toks)!r}")
-        seen_offset = False
-        while True:
+        return [idx, name, is_end, kind_line, False]
+
+    def parse_tree(kind_line: int, name: str) -> None:
+        """One ROOT and its subtree, iteratively (an explicit stack, at most MAX_DEPTH deep)."""
+        stack = [open_joint(kind_line, name, -1, False)]
+        while stack:
+            frame = stack[-1]
+            idx, name, is_end, joint_line, _ = frame
             no, toks = lines.next(f"'}}' closing joint {name!r}")
             key = toks[0]
             if key == "}":
-                break
+                if not frame[4]:
+                    raise lines.fail(joint_line, f"joint {name!r} has no OFFSET")
+                stack.pop()
+                continue
             if key == "OFFSET":
                 offsets[idx] = _floats(lines, no, toks[1:], 3, f"OFFSET of {name!r}")
-                seen_offset = True
+                frame[4] = True
             elif key == "CHANNELS" and not is_end:
                 try:
                     count = int(toks[1])
@@ -154,24 +172,23 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhData:
                 if len(set(chans)) != len(chans):
                     raise lines.fail(no, f"repeated channel for joint {name!r}: {chans}")
                 channels[idx] = chans
-            elif key == "JOINT" and not is_end:
-                if len(toks) < 2:
+            elif (key == "JOINT" or (key == "End" and toks[1:2] == ["Site"])) and not is_end:
+                if key == "JOINT" and len(toks) < 2:
                     raise lines.fail(no, "JOINT needs a name")
-                parse_joint(no, " ".join(toks[1:]), idx, False)
-            elif key == "End" and not is_end and toks[1:2] == ["Site"]:
-                parse_joint(no, "", idx, True)
+                if len(stack) >= MAX_DEPTH:
+                    raise lines.fail(no, f"joints nested deeper than {MAX_DEPTH} levels")
+                child = " ".join(toks[1:]) if key == "JOINT" else ""
+                stack.append(open_joint(no, child, idx, key == "End"))
             else:
                 raise lines.fail(no, f"unexpected {' '.join(toks)!r} in joint {name!r}")
-        if not seen_offset:
-            raise lines.fail(kind_line, f"joint {name!r} has no OFFSET")
 
     no, toks = lines.next("ROOT")
     if toks[0] != "ROOT" or len(toks) < 2:
         raise lines.fail(no, f"expected 'ROOT name', got {' '.join(toks)!r}")
-    parse_joint(no, " ".join(toks[1:]), -1, False)
+    parse_tree(no, " ".join(toks[1:]))
     while (nxt := lines.peek()) is not None and nxt[1].split()[0] == "ROOT":
         no, toks = lines.next("ROOT")
-        parse_joint(no, " ".join(toks[1:]), -1, False)
+        parse_tree(no, " ".join(toks[1:]))
 
     if lines.peek() is None:
         raise BvhError(path, None, "missing MOTION section")
