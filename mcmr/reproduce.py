@@ -67,7 +67,7 @@ def reproduce(
         if not acc.empty:
             atomic_write_text(
                 out / "motion_quality" / "acceptance.md",
-                "".join(f"<!-- {h} -->\n" for h in header_lines(provenance(command)))
+                "".join(f"<!-- {h} -->\n" for h in header)
                 + "\n# Acceptance tests of the motion-quality issue, per job\n\n"
                 + to_markdown(acc)
                 + "\n",

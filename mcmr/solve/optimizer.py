@@ -90,20 +90,22 @@ def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
                     f"the outer iteration diverged at morph step {s}/{cfg.morph_steps}, "
                     f"iteration {iters}: relative bone error {err:.3g}"
                 )
-            if ctx.last and err < cfg.tol and _stationary(problem, x, c, ctx, cfg):
-                break
+            if ctx.last and err < cfg.tol:  # then the stationarity test
+                viol = _violation(problem, x, ctx)
+                kkt = kkt_residual(problem, x, c, ctx) if viol < VIOLATION_TOL else None
+                if kkt is not None and kkt < cfg.kkt_tol:
+                    return _done(x, iters, err, kkt, viol, step_errors, rows, linear.name)
         step_errors[s - 1] = err
     viol = _violation(problem, x, ctx)
     kkt = kkt_residual(problem, x, c, ctx)
     return Solution(x, iters, err, kkt, viol, step_errors, rows, linear.name)
 
 
+def _done(x, iters, err, kkt, viol, step_errors, rows, name) -> Solution:
+    """The converged final step (its error is the last step's)."""
+    step_errors[-1] = err
+    return Solution(x, iters, err, kkt, viol, step_errors, rows, name)
+
+
 def _violation(problem: Problem, x: np.ndarray, ctx: StepContext) -> float:
     return max((con.violation(x, ctx) for con in problem.constraints), default=0.0)
-
-
-def _stationary(problem, x, c, ctx, cfg: SolverConfig) -> bool:
-    """Constraints met and the KKT residual small (checked only once the bones are)."""
-    if _violation(problem, x, ctx) >= VIOLATION_TOL:
-        return False
-    return kkt_residual(problem, x, c, ctx) < cfg.kkt_tol

@@ -97,6 +97,26 @@ class Problem:
         return sum(t.rhs(ctx, x) for t in self.terms)
 
 
+def _interaction_on(method: Method, extras: SceneExtras) -> bool:
+    pairs = extras.contact_pairs
+    return bool(method.interaction_contacts and pairs is not None and len(pairs))
+
+
+def _collisions_on(method: Method, extras: SceneExtras, n_characters: int) -> bool:
+    return method.collisions and extras.radius is not None and n_characters > 1
+
+
+def couples_characters(method: Method, extras: SceneExtras, n_characters: int) -> bool:
+    """True if a part :func:`build_problem` switches on couples characters other than through
+    the mesh (source contacts, collisions): such a scene is not split into groups. Decided
+    from the switches, without building the problem."""
+    interaction = _interaction_on(method, extras) and method.interaction_weight > 0
+    return n_characters > 1 and (
+        (interaction and InteractionTerm.couples_characters)
+        or (_collisions_on(method, extras, n_characters) and CollisionConstraint.couples_characters)
+    )
+
+
 def build_problem(
     scene: Scene,
     meshes: InteractionMeshes,
@@ -123,12 +143,11 @@ def build_problem(
         if method.slide_weight > 0:
             terms.append(SlideTerm(scene, joints, planted[:, joints], method.slide_weight))
         constraints.append(ContactConstraint(scene, planted, floor_height))
-    pairs = extras.contact_pairs if method.interaction_contacts else None
-    if pairs is not None and len(pairs) and method.interaction_weight > 0:
-        terms.append(InteractionTerm(scene, pairs, method.interaction_weight))
+    if _interaction_on(method, extras) and method.interaction_weight > 0:
+        terms.append(InteractionTerm(scene, extras.contact_pairs, method.interaction_weight))
     if method.floor:
         constraints.append(FloorConstraint(scene.n_frames, scene.n_joints, floor_height, planted))
-    if method.collisions and extras.radius is not None and scene.n_characters > 1:
+    if _collisions_on(method, extras, scene.n_characters):
         constraints.append(CollisionConstraint(scene, extras.radius))
     Q, _ = assemble([t.quad for t in terms])
     return Problem(scene, np.asarray(lengths, float), terms, constraints, Q, floor_height)

@@ -10,7 +10,7 @@ from mcmr.methods import Method
 from mcmr.scene import Scene
 from mcmr.solve.groups import character_groups, frame_range, subproblem
 from mcmr.solve.optimizer import solve_problem
-from mcmr.solve.problem import SceneExtras, build_problem
+from mcmr.solve.problem import SceneExtras, build_problem, couples_characters
 from mcmr.solve.result import Solution
 from mcmr.solve.settings import SolverConfig
 from mcmr.targets import set_bone_lengths
@@ -30,10 +30,10 @@ def solve_scene(
 
     Characters that no mesh edge connects are solved apart unless a term or constraint of the
     problem couples characters in another way (collisions, source contacts)."""
-    whole = build_problem(scene, meshes, lengths, S, method, cfg, floor_height, extras)
-    coupled = any(p.couples_characters for p in (*whole.terms, *whole.constraints))
+    coupled = couples_characters(method, extras, scene.n_characters)
     groups = character_groups(scene, meshes) if cfg.split_groups and not coupled else []
     if len(groups) <= 1:
+        whole = build_problem(scene, meshes, lengths, S, method, cfg, floor_height, extras)
         return solve_problem(whole, cfg)
     x = np.empty_like(scene.positions)
     parts = []
