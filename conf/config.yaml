@@ -21,6 +21,15 @@ blas_threads: 1
 # Set by the experiment files; recorded in every metrics.json.
 experiment_name: null
 
+# What one job may read and solve (mcmr.limits.Limits; docs/robustness.md). Above memory_gb the
+# full solve is replaced by the windowed one, with a warning.
+limits:
+  max_file_mb: 64      # largest motion file read, MiB
+  max_joints: 1000     # joints in one file's hierarchy
+  max_frames: 100000   # frames in one file (after resampling) and sequence.loop_to
+  max_fps: 1000        # file and sequence frame rate
+  memory_gb: 4.0       # estimated memory of one full solve, GiB
+
 timing:
   repeats: 1   # solves per job; reported times are the mean (the paper averaged 5-10 runs)
 

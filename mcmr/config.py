@@ -17,6 +17,7 @@ from omegaconf.errors import OmegaConfBaseException
 from mcmr.contacts import FootContactSpec
 from mcmr.conventions import HANDEDNESS, UP_AXES
 from mcmr.errors import ConfigError
+from mcmr.limits import Limits
 from mcmr.methods import Method
 from mcmr.metrics import MetricsSpec
 from mcmr.solve.settings import SolverConfig
@@ -268,10 +269,21 @@ class RunConfig:
     experiment_name: str | None = None
     resume: bool = False
     blas_threads: int = DEFAULT_BLAS_THREADS
+    limits: Limits = field(default_factory=Limits)
 
     def validate(self) -> None:
         if self.blas_threads < 1:
             raise ConfigError(f"blas_threads must be >= 1, got {self.blas_threads}")
+        lim, seq = self.limits, self.sequence
+        if seq.loop_to is not None and seq.loop_to > lim.max_frames:
+            raise ConfigError(
+                f"sequence.loop_to = {seq.loop_to} exceeds limits.max_frames = {lim.max_frames}"
+            )
+        for key, v in [("sequence.fps", seq.fps)] + [
+            (f"sequence.characters[{c.name}].source_fps", c.source_fps) for c in seq.characters
+        ]:
+            if v is not None and v > lim.max_fps:
+                raise ConfigError(f"{key} = {v:g} exceeds limits.max_fps = {lim.max_fps:g}")
 
 
 def parse_run_config(cfg: DictConfig | dict) -> RunConfig:

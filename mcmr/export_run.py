@@ -32,10 +32,10 @@ def load_run(run_dir: str | Path, data_dir: str | None = None) -> tuple[RunConfi
 
 def character_sources(run: RunConfig, z: dict) -> list[SourceFrames]:
     """Every character's source rotations, on the job's frames (checked against its source)."""
-    opts, sel = load_options(run.sequence), joint_selection(run.skeleton)
+    opts, sel = load_options(run.sequence, run.limits), joint_selection(run.skeleton)
     out = []
     for c, ch in enumerate(run.sequence.characters):
-        path = locate(ch.file, run.data_dir)
+        path = locate(ch.file, run.data_dir, key=f"sequence.characters[{ch.name}].file")
         own = ch.load_options(opts)
         src = source_frames(read_motion_data(path, own), own, sel)
         if run.sequence.loop_to is not None:

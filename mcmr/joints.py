@@ -78,13 +78,13 @@ def selection_indices(
         if unknown:
             raise ConfigError(f"{selection.source}: {key} names joints not in the file: {unknown}")
     keep = np.ones(J, dtype=bool)
-    dropped = set(selection.drop)
+    dropped, end_sites = set(selection.drop), set(selection.end_sites)
     for j in range(J):
         p = parents[j]
         if names[j] in dropped or (p >= 0 and not keep[p] and names[p] in dropped):
             keep[j] = False
             dropped.add(names[j])
-        elif is_end_site[j] and names[p] not in selection.end_sites:
+        elif is_end_site[j] and names[p] not in end_sites:
             keep[j] = False
     merged = np.zeros(J, dtype=bool)
     if selection.merge_coincident:

@@ -7,6 +7,7 @@ name, then rename) and ``metrics.json`` last, so a directory with ``metrics.json
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
 import traceback
 from pathlib import Path
@@ -21,15 +22,18 @@ from mcmr.io.atomic import atomic_write, atomic_write_text, write_json
 from mcmr.io.data import locate
 from mcmr.io.motion_file import LoadOptions, load_motion
 from mcmr.joints import JointSelection
+from mcmr.limits import Limits, fit_window, solve_bytes
 from mcmr.metrics import Skeletons, compute_metrics, contact_gap_metrics
 from mcmr.motion import Motion
 from mcmr.scene import Character, Scene, make_scene
 from mcmr.scenes import loop_with_reverse
-from mcmr.solve import RetargetResult, retarget
+from mcmr.solve import RetargetResult, SolverConfig, retarget
 from mcmr.stiffness import stiffness_weights
 from mcmr.targets import target_lengths
 from mcmr.threads import fixed_blas_threads
 from mcmr.topology import infer_parts, merge_parts
+
+log = logging.getLogger("mcmr")
 
 OUTPUT_NPZ = "retargeted.npz"
 METRICS_JSON = "metrics.json"
@@ -39,8 +43,9 @@ STATUS_JSON = "status.json"
 RUN_CONFIG = "run_config.yaml"
 
 
-def load_options(seq: SequenceConfig) -> LoadOptions:
+def load_options(seq: SequenceConfig, limits: Limits | None = None) -> LoadOptions:
     return LoadOptions(
+        limits=limits or Limits(),
         unit=seq.unit,
         up_axis=seq.up_axis,
         handedness=seq.handedness,
@@ -60,12 +65,16 @@ def joint_selection(skel: SkeletonConfig) -> JointSelection:
     )
 
 
-def load_scene(seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None) -> Scene:
-    """Read every character file of ``seq`` (relative to the data directory) into a scene."""
-    opts, sel = load_options(seq), joint_selection(skel)
+def load_scene(
+    seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None, limits: Limits | None = None
+) -> Scene:
+    """Read every character file of ``seq`` (relative to the data directory, or absolute) into
+    a scene, within ``limits`` (default :class:`Limits`)."""
+    opts, sel = load_options(seq, limits), joint_selection(skel)
     chars = []
     for c in seq.characters:
-        motion = load_motion(locate(c.file, data_dir), c.load_options(opts), sel)
+        path = locate(c.file, data_dir, key=f"sequence.characters[{c.name}].file")
+        motion = load_motion(path, c.load_options(opts), sel)
         if c.offset is not None:  # placed side by side with the others
             motion = Motion(motion.skeleton, motion.positions + np.asarray(c.offset), motion.fps)
         chars.append(Character(c.name, motion))
@@ -132,6 +141,18 @@ def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
         contact_threshold=run.sequence.contact_threshold or run.metrics.contact_threshold,
     )
     return result, lengths
+
+
+def fit_solver_memory(run: RunConfig, scene: Scene) -> SolverConfig:
+    """``run.solver``, or a windowed copy of it when the full solve's estimated memory exceeds
+    ``limits.memory_gb`` and no window is set (logged as a warning;
+    :func:`mcmr.limits.fit_window`)."""
+    s = run.solver
+    choice = fit_window(run.limits, scene.n_frames, scene.n_joints, s.window, s.window_overlap)
+    if choice.window == s.window:
+        return s
+    log.warning("%s: %s", run.sequence.name, choice.message)
+    return dataclasses.replace(s, window=choice.window)
 
 
 def capsule_radii(run: RunConfig, scene: Scene) -> np.ndarray:
@@ -215,6 +236,9 @@ def job_metrics(
         "w_acc": run.solver.w_acc,
         "acceleration": run.solver.acceleration,
         "laplacian_target": run.solver.laplacian_target,
+        "window": run.solver.window,
+        "memory_estimate_gb": solve_bytes(scene.n_frames, scene.n_joints) / 2**30,
+        "memory_budget_gb": run.limits.memory_gb,
     }
     out.update({k: v for k, v in result.stats.items() if not isinstance(v, list | tuple)})
     out["joints_per_character"] = scene.n_joints / scene.n_characters
@@ -278,10 +302,11 @@ def run_to_dir(
     # own, not the worker process's (mcmr.threads).
     with fixed_blas_threads(run.blas_threads) as blas:
         if scene is None:
-            scene = load_scene(run.sequence, run.skeleton, run.data_dir)
+            scene = load_scene(run.sequence, run.skeleton, run.data_dir, run.limits)
         inferred = complete_skeleton(run.skeleton, scene)
-        if inferred is not run.skeleton:  # record the body parts the job used
-            run = dataclasses.replace(run, skeleton=inferred)
+        fitted = fit_solver_memory(run, scene)
+        if inferred is not run.skeleton or fitted is not run.solver:  # record what the job used
+            run = dataclasses.replace(run, skeleton=inferred, solver=fitted)
             atomic_write_text(out / RUN_CONFIG, OmegaConf.to_yaml(OmegaConf.structured(run)))
         result, lengths = solve_timed(run, scene)
         metrics = job_metrics(run, scene, result, quality_metrics(run, scene, result, lengths))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,8 +29,9 @@ class Skeleton:
         parents = np.asarray(self.parents, dtype=np.int64)
         offsets = np.asarray(self.offsets, dtype=np.float64)
         n = len(self.names)
-        if len(set(self.names)) != n:
-            dup = sorted({x for x in self.names if self.names.count(x) > 1})
+        index = {name: j for j, name in enumerate(self.names)}
+        if len(index) != n:
+            dup = sorted(name for name, c in Counter(self.names).items() if c > 1)
             raise ValidationError(f"skeleton has duplicate joint names: {dup}")
         if parents.shape != (n,) or offsets.shape != (n, 3):
             raise ValidationError(
@@ -42,6 +44,7 @@ class Skeleton:
                     f"joint {self.names[j]!r}: parent index {p} must be -1 or precede it"
                 )
         object.__setattr__(self, "names", tuple(self.names))
+        object.__setattr__(self, "_index", index)
         object.__setattr__(self, "parents", parents)
         object.__setattr__(self, "offsets", offsets)
 
@@ -67,8 +70,8 @@ class Skeleton:
 
     def index(self, name: str) -> int:
         try:
-            return self.names.index(name)
-        except ValueError:
+            return self._index[name]
+        except KeyError:
             raise ValidationError(f"no joint named {name!r} in skeleton") from None
 
     def rest_positions(self) -> np.ndarray:

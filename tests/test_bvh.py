@@ -5,6 +5,7 @@ from mcmr.errors import BvhError
 from mcmr.io.bvh import parse_bvh, read_bvh
 from mcmr.io.motion_file import LoadOptions, motion_from_bvh
 from mcmr.joints import JointSelection
+from mcmr.limits import Limits
 
 # Channel orders differ on purpose (root: Z X Y, joint: X Z Y). Lines mix CRLF and LF.
 SYNTH = (
@@ -180,8 +181,9 @@ def test_many_joints_parse_with_unique_names():
     for k in range(n):
         body += [f"JOINT k{k}", "{", "OFFSET 0 1 0", "End Site", "{", "OFFSET 0 1 0", "}", "}"]
     body += ["}", "MOTION", "Frames: 1", "Frame Time: 0.0333333", "0 0 0"]
-    d = parse_bvh("\n".join(body) + "\n", "wide.bvh")
+    lim = Limits(max_joints=10**6)
+    d = parse_bvh("\n".join(body) + "\n", "wide.bvh", lim)
     assert len(d.names) == 1 + 2 * n and len(set(d.names)) == len(d.names)
     dup = "\n".join(body).replace("JOINT k7\n", "JOINT k3\n", 1)
     with pytest.raises(BvhError, match="duplicate joint name 'k3'"):
-        parse_bvh(dup + "\n", "wide.bvh")
+        parse_bvh(dup + "\n", "wide.bvh", lim)

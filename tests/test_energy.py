@@ -13,7 +13,10 @@ from mcmr.energy import (
     second_difference_operator,
 )
 from mcmr.mesh import build_meshes
+from mcmr.methods import get_method
+from mcmr.solve import SolverConfig, build_problem
 from mcmr.solvers.reference import ReferenceSolver
+from mcmr.targets import target_lengths
 
 N_FRAMES = 4
 
@@ -144,3 +147,115 @@ def test_solution_satisfies_kkt_and_linearised_constraints(tiny):
     np.testing.assert_allclose(H @ x, h, atol=1e-10)
     np.testing.assert_allclose(Q @ x + H.T @ lam, c, atol=1e-9)
     assert not np.allclose(x, v)  # the constraints moved it
+
+
+def dense_step_energy(scene, meshes, S, lengths, cfg, step, x_prev, floor):
+    """One morph step's energy, loop-built from docs/method.md ("Energy of one morph step"):
+
+        E = sum_i 1/2 (M_i x_i - b_i)^T S (M_i x_i - b_i)
+          + w_acc/2 sum_i |x_{i-1} - 2 x_i + x_{i+1} - a_i|^2   (over dt^2 in per_second2)
+          + w_pin/2 sum_i sum_c |x_{i,root_c} - r_{i,c}|^2
+
+    as 1/2 x^T Q x - c^T x + const. b_i: the source's Laplacian coordinates, or (previous_step,
+    step > 1) those of ``x_prev``; a_i: 0 (absolute) or the source's (relative); r: the source
+    root with its height above the floor scaled by 1 + step/k (s_c - 1), s_c = total target over
+    total source bone length of the root's character.
+    """
+    n, m = scene.n_frames, scene.n_joints
+    N = 3 * m * n
+    V = scene.positions
+    Q, c = np.zeros((N, N)), np.zeros(N)
+    const = 0.0
+
+    def idx(i, j, a):
+        return (i * m + j) * 3 + a
+
+    def add(row, w, t):  # 1/2 w (row . x - t)^2
+        nonlocal const
+        Q[:, :] += w * np.outer(row, row)
+        c[:] += w * t * row
+        const += 0.5 * w * t * t
+
+    ref = x_prev if (cfg.laplacian_target == "previous_step" and step > 1) else V
+    for i in range(n):
+        for j in range(m):
+            nb = [k for (jj, k) in meshes.edges[i] if jj == j]
+            inv = np.array([1.0 / np.linalg.norm(V[i, j] - V[i, k]) for k in nb])
+            wts = inv / inv.sum()  # weights always from the source frame
+            for a in range(3):
+                row = np.zeros(N)
+                row[idx(i, j, a)] += 1.0
+                t = ref[i, j, a]
+                for k, wk in zip(nb, wts, strict=True):
+                    row[idx(i, k, a)] -= wk
+                    t -= wk * ref[i, k, a]
+                add(row, S[j, a], t)
+    s = (scene.fps**2) if cfg.acceleration_units == "per_second2" else 1.0
+    for i in range(1, n - 1):
+        for j in range(m):
+            for a in range(3):
+                row = np.zeros(N)
+                row[idx(i - 1, j, a)] = s
+                row[idx(i, j, a)] = -2 * s
+                row[idx(i + 1, j, a)] = s
+                t = 0.0
+                if cfg.acceleration == "relative":
+                    t = s * (V[i - 1, j, a] - 2 * V[i, j, a] + V[i + 1, j, a])
+                add(row, cfg.w_acc, t)
+    for root in scene.roots:
+        ch = scene.character[root]
+        mine = [b for b in range(len(scene.bones)) if scene.character[scene.bones[b, 0]] == ch]
+        size = sum(lengths[b] for b in mine) / sum(scene.source_lengths[b] for b in mine)
+        f = 1.0 + step / cfg.morph_steps * (size - 1.0)
+        for i in range(n):
+            for a in range(3):
+                row = np.zeros(N)
+                row[idx(i, root, a)] = 1.0
+                t = V[i, root, a] if a != 1 else floor + f * (V[i, root, 1] - floor)
+                add(row, cfg.pin_weight, t)
+    return Q, c, const
+
+
+@pytest.mark.parametrize(
+    "acceleration, units, laplacian_target, step",
+    [
+        ("absolute", "per_frame", "previous_step", 3),
+        ("relative", "per_frame", "previous_step", 1),
+        ("relative", "per_second2", "source", 3),
+        ("absolute", "per_second2", "previous_step", 4),
+    ],
+)
+def test_problem_energy_equals_loop_built_reference(
+    tiny, acceleration, units, laplacian_target, step
+):
+    """build_problem's Q and a step's right-hand side and energy against the loop-built
+    formula: the stiffness tiling (frame-major, joint, axis), the acceleration target and dt
+    scaling, the root pin and its scaled height, the Laplacian target of the step."""
+    scene, meshes = tiny
+    n, m = scene.n_frames, scene.n_joints
+    rng = np.random.default_rng(7)
+    S = rng.uniform(0.1, 10, size=(m, 3))  # every joint and axis its own weight
+    cfg = SolverConfig(
+        w_acc=0.3,
+        acceleration=acceleration,
+        acceleration_units=units,
+        laplacian_target=laplacian_target,
+        pin_weight=0.07,
+        morph_steps=4,
+    )
+    lengths = target_lengths(scene, [2.0, 0.5])
+    floor = -0.2
+    prob = build_problem(scene, meshes, lengths, S, get_method("db_ws"), cfg, floor)
+    x_prev = scene.positions + rng.normal(scale=0.05, size=scene.positions.shape)
+    ctx = prob.context(step, cfg.morph_steps)
+    Qd, cd, const = dense_step_energy(scene, meshes, S, lengths, cfg, step, x_prev, floor)
+
+    Q = prob.Q.toarray()
+    np.testing.assert_allclose(Q, Qd, rtol=0, atol=1e-10 * np.abs(Qd).max())
+    c = prob.rhs(ctx, x_prev)
+    np.testing.assert_allclose(c, cd, rtol=0, atol=1e-10 * np.abs(cd).max())
+    terms = [t.quad.with_target(t.target(ctx, x_prev)) for t in prob.terms]
+    for _ in range(3):
+        x = scene.positions.ravel() + rng.normal(scale=0.1, size=3 * m * n)
+        e_ref = 0.5 * x @ (Qd @ x) - cd @ x + const
+        assert sum(t.value(x) for t in terms) == pytest.approx(e_ref, rel=1e-10)

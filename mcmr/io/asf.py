@@ -53,6 +53,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from mcmr.errors import AsfAmcError, ConfigError
+from mcmr.limits import Limits, check_file_size
 
 DEFAULT_AMC_FPS: float = 120.0
 """Frame rate assumed for an AMC file (which stores none): CMU's capture rate."""
@@ -243,8 +244,10 @@ def _order(lines: _Lines, line: int, tok: str, what: str) -> str:
     return tok
 
 
-def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
-    """Parse ASF text. Raises :class:`AsfAmcError` naming the file and line."""
+def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -> AsfSkeleton:
+    """Parse ASF text. Raises :class:`AsfAmcError` naming the file and line (also for more
+    bones than ``limits.max_joints``)."""
+    limits = limits or Limits()
     lines = _Lines(text, path)
     sections: dict[str, int] = {}
     name, length_unit, mass_unit, degrees = "", 1.0, 1.0, True
@@ -308,6 +311,10 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
         elif key == ":bonedata":
             while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
                 bno, bt = lines.next("'begin'")
+                if len(raw_bones) >= limits.max_joints:
+                    raise lines.fail(
+                        bno, f"more than limits.max_joints = {limits.max_joints} bones"
+                    )
                 if bt != ["begin"]:
                     raise lines.fail(bno, f"expected 'begin' in :bonedata, got {' '.join(bt)!r}")
                 fields: dict[str, tuple[int, list[str]]] = {}
@@ -430,9 +437,18 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
 
 
 def parse_amc(
-    text: str, skel: AsfSkeleton, path: str = "<string>", fps: float = DEFAULT_AMC_FPS
+    text: str,
+    skel: AsfSkeleton,
+    path: str = "<string>",
+    fps: float = DEFAULT_AMC_FPS,
+    limits: Limits | None = None,
 ) -> AsfAmcData:
-    """Parse AMC text against ``skel``. Raises :class:`AsfAmcError` naming the file and line."""
+    """Parse AMC text against ``skel``. Raises :class:`AsfAmcError` naming the file and line
+    (also for more frames than ``limits.max_frames`` or a rate above ``limits.max_fps``)."""
+    limits = limits or Limits()
+    if not 0 < fps <= limits.max_fps:
+        raise AsfAmcError(path, None, f"{fps:g} frames/s is not in (0, limits.max_fps = "
+                          f"{limits.max_fps:g}]")  # fmt: skip
     lines = _Lines(text, path)
     order = skel.joint_order()
     col = {b: k for k, b in enumerate(order)}
@@ -475,6 +491,8 @@ def parse_amc(
                     f"frame {k} follows frame {first + len(values) - 1}: frames must be "
                     f"numbered consecutively",
                 )
+            if len(values) >= limits.max_frames:
+                raise lines.fail(no, f"more than limits.max_frames = {limits.max_frames} frames")
             cur = {}
             values.append(cur)
             frame_line.append(no)
@@ -568,8 +586,9 @@ def parse_amc(
     )
 
 
-def _read_text(path: Path) -> str:
+def _read_text(path: Path, limits: Limits) -> str:
     try:
+        check_file_size(path, limits, AsfAmcError)
         raw = path.read_bytes()
     except FileNotFoundError:
         raise AsfAmcError(str(path), None, "file not found") from None
@@ -601,19 +620,23 @@ def find_asf(amc_path: str | Path) -> Path:
     )
 
 
-def read_asf(path: str | Path) -> AsfSkeleton:
-    p = Path(path)
-    return parse_asf(_read_text(p), str(p))
+def read_asf(path: str | Path, limits: Limits | None = None) -> AsfSkeleton:
+    p, limits = Path(path), limits or Limits()
+    return parse_asf(_read_text(p, limits), str(p), limits)
 
 
 def read_asf_amc(
-    amc_path: str | Path, asf_path: str | Path | None = None, fps: float | None = None
+    amc_path: str | Path,
+    asf_path: str | Path | None = None,
+    fps: float | None = None,
+    limits: Limits | None = None,
 ) -> AsfAmcData:
     """Read an AMC motion and its ASF skeleton (found by :func:`find_asf` unless given).
 
-    ``fps``: the file's frame rate (default :data:`DEFAULT_AMC_FPS`).
+    ``fps``: the file's frame rate (default :data:`DEFAULT_AMC_FPS`). ``limits``: file size,
+    bone and frame counts (default :class:`~mcmr.limits.Limits`).
     """
-    amc = Path(amc_path)
-    text = _read_text(amc)
-    skel = read_asf(find_asf(amc) if asf_path is None else asf_path)
-    return parse_amc(text, skel, str(amc), DEFAULT_AMC_FPS if fps is None else fps)
+    amc, limits = Path(amc_path), limits or Limits()
+    text = _read_text(amc, limits)
+    skel = read_asf(find_asf(amc) if asf_path is None else asf_path, limits)
+    return parse_amc(text, skel, str(amc), DEFAULT_AMC_FPS if fps is None else fps, limits)

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from mcmr.errors import BvhError
+from mcmr.limits import Limits, check_file_size
 
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -102,8 +103,10 @@ MAX_DEPTH = 256
 """Deepest joint nesting a BVH file may have (a human skeleton needs about 10)."""
 
 
-def parse_bvh(text: str, path: str = "<string>") -> BvhData:
-    """Parse BVH text. Raises :class:`BvhError` naming the file and line on malformed input."""
+def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -> BvhData:
+    """Parse BVH text. Raises :class:`BvhError` naming the file and line on malformed input, or
+    on more joints, frames or frames per second than ``limits`` allow (default :class:`Limits`)."""
+    limits = limits or Limits()
     lines = _Lines(text, path)
     no, toks = lines.next("HIERARCHY")
     if toks != ["HIERARCHY"]:
@@ -121,6 +124,8 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhData:
         """Register a joint and read its '{'; returns its parse frame [index, name, is_end,
         line, seen OFFSET]."""
         idx = len(names)
+        if idx >= limits.max_joints:
+            raise lines.fail(kind_line, f"more than limits.max_joints = {limits.max_joints} joints")
         if is_end:
             base = f"{names[parent]}_End"
             name, k = base, 1
@@ -204,6 +209,8 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhData:
         raise lines.fail(no, f"frame count {toks[1]!r} is not an integer") from None
     if n_frames < 0:
         raise lines.fail(no, f"negative frame count {n_frames}")
+    if n_frames > limits.max_frames:
+        raise lines.fail(no, f"{n_frames} frames exceed limits.max_frames = {limits.max_frames}")
     no, toks = lines.next("'Frame Time: t'")
     if len(toks) != 3 or toks[:2] != ["Frame", "Time:"]:
         raise lines.fail(no, f"expected 'Frame Time: t', got {' '.join(toks)!r}")
@@ -213,6 +220,12 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhData:
         raise lines.fail(no, f"frame time {toks[2]!r} is not a number") from None
     if not np.isfinite(frame_time) or frame_time <= 0:
         raise lines.fail(no, f"frame time must be positive, got {toks[2]}")
+    if 1.0 / frame_time > limits.max_fps:
+        raise lines.fail(
+            no,
+            f"frame time {toks[2]} s is {1.0 / frame_time:g} frames/s, more than "
+            f"limits.max_fps = {limits.max_fps:g}",
+        )
 
     n_ch = sum(len(c) for c in channels)
     rows = lines.items[lines.pos :]
@@ -251,10 +264,13 @@ def parse_bvh(text: str, path: str = "<string>") -> BvhData:
     )
 
 
-def read_bvh(path: str | Path) -> BvhData:
-    """Read a BVH file from disk (any of CRLF, LF or CR line endings)."""
+def read_bvh(path: str | Path, limits: Limits | None = None) -> BvhData:
+    """Read a BVH file from disk (any of CRLF, LF or CR line endings); a file larger than
+    ``limits.max_file_mb`` is refused before it is read."""
     p = Path(path)
+    limits = limits or Limits()
     try:
+        check_file_size(p, limits, BvhError)
         raw = p.read_bytes()
     except FileNotFoundError:
         raise BvhError(str(p), None, "file not found") from None
@@ -264,7 +280,7 @@ def read_bvh(path: str | Path) -> BvhData:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         text = raw.decode("latin-1")
-    return parse_bvh(text, str(p))
+    return parse_bvh(text, str(p), limits)
 
 
 def local_transforms(data: BvhData, unit: float = 1.0) -> tuple[Rotation, np.ndarray]:

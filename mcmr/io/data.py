@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcmr.errors import DataError
+from mcmr.errors import ConfigError, DataError
 from mcmr.io.atomic import atomic_write
 
 DATA_ENV = "MCMR_DATA_DIR"
@@ -115,8 +115,22 @@ def resolve_data_dir(explicit: str | os.PathLike | None = None) -> Path:
     return Path(os.environ.get(DATA_ENV) or DEFAULT_DATA_DIR).expanduser()
 
 
-def locate(relpath: str, data_dir: str | os.PathLike | None = None) -> Path:
-    """Absolute path of a data file; a missing file is a :class:`DataError` saying how to fetch."""
+def locate(relpath: str, data_dir: str | os.PathLike | None = None, key: str = "file") -> Path:
+    """Absolute path of a data file; a missing file is a :class:`DataError` saying how to fetch.
+
+    A relative path is looked up in the data directory and may not leave it (no ``..``); an
+    absolute path is used as it is: the user typed it (``key`` names the config key in errors).
+    """
+    if Path(relpath).is_absolute():
+        p = Path(relpath)
+        if not p.is_file():
+            raise DataError(f"{key}: data file {relpath!r} not found (an absolute path)")
+        return p
+    if ".." in Path(relpath).parts:
+        raise ConfigError(
+            f"{key}: {relpath!r} leaves the data directory ('..'); give the file relative to "
+            f"the data directory, or as an absolute path"
+        )
     root = resolve_data_dir(data_dir)
     p = root / relpath
     if not p.is_file():

@@ -82,7 +82,11 @@ def export_nodes(
     if lengths is None:
         d = positions - positions[:, np.maximum(parents, 0)]
         lengths = np.linalg.norm(d, axis=-1).mean(axis=0)
-    children = [np.flatnonzero(parents == j) for j in range(m)]
+    children: list[list[int]] = [[] for _ in range(m)]
+    for j, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(j)
+    taken = set(names)
     src_len = np.linalg.norm(off, axis=1)
     scale = float(np.median(lengths[parents >= 0] / np.maximum(src_len[parents >= 0], 1e-12)))
     nodes: list[_Node] = []
@@ -95,7 +99,7 @@ def export_nodes(
             parent_node = node_of[p]
             if len(children[p]) > 1:  # a zero-offset joint of its own for this bone
                 helper = src.offset_parent[j]
-                if helper == names[p] or helper in names:
+                if helper in taken:
                     helper = f"{names[p]}_{names[j]}"
                 nodes.append(_Node(helper, parent_node, np.zeros(3), p, False))
                 parent_node = len(nodes) - 1

@@ -8,8 +8,9 @@ kinematics and joint selection for either.
 from __future__ import annotations
 
 import dataclasses
+from collections import Counter
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from mcmr.errors import ConfigError
 from mcmr.io.asf import AsfAmcData, read_asf_amc
 from mcmr.io.bvh import BvhData, forward_kinematics, local_transforms, read_bvh, resample_transforms
 from mcmr.joints import JointSelection, select_joints
+from mcmr.limits import Limits
 from mcmr.motion import Motion
 
 
@@ -57,6 +59,7 @@ class LoadOptions:
     attach: Mapping[str, str] | None = None
     up_axis: str = "y"
     handedness: str = "right"
+    limits: Limits = field(default_factory=Limits)
 
 
 MotionData = BvhData | AsfAmcData
@@ -84,7 +87,7 @@ def renamed(data: MotionData, rename: Mapping[str, str] | None) -> MotionData:
         else:
             new.append(rename.get(n, n))
     if len(set(new)) != len(new):
-        dup = sorted({n for n in new if new.count(n) > 1})
+        dup = sorted(n for n, c in Counter(new).items() if c > 1)
         raise ConfigError(f"{data.path}: rename gives several joints the name(s) {dup}")
     return dataclasses.replace(data, names=tuple(new))
 
@@ -201,9 +204,19 @@ def _fk(
         if options.source_fps <= 0:
             raise ConfigError(f"{where}: source_fps must be positive, got {options.source_fps}")
         fps = float(options.source_fps)
+    lim = options.limits
+    for key, v in (("source_fps", fps), ("fps", options.fps)):
+        if v is not None and v > lim.max_fps:
+            raise ConfigError(f"{where}: {key} {v:g} exceeds limits.max_fps = {lim.max_fps:g}")
     if options.fps is not None:
         if options.fps <= 0:
             raise ConfigError(f"{where}: fps must be positive, got {options.fps}")
+        n_out = int(np.floor((hi - lo - 1) / fps * options.fps + 1e-9)) + 1
+        if n_out > lim.max_frames:
+            raise ConfigError(
+                f"{where}: resampling {hi - lo} frames from {fps:g} to {options.fps:g} frames/s "
+                f"gives {n_out} frames, more than limits.max_frames = {lim.max_frames}"
+            )
         if not np.isclose(options.fps, fps, rtol=1e-6):
             rot, trans = resample_transforms(rot, trans, fps, options.fps)
         fps = float(options.fps)
@@ -243,10 +256,13 @@ def read_motion_data(path: str | Path, options: LoadOptions | None = None) -> Mo
     :func:`mcmr.io.asf.find_asf`); anything else is a :class:`ConfigError`."""
     p = Path(path)
     suffix = p.suffix.lower()
+    limits = options.limits if options is not None else Limits()
     if suffix == ".bvh":
-        return read_bvh(p)
+        return read_bvh(p, limits)
     if suffix == ".amc":
-        return read_asf_amc(p, fps=options.source_fps if options is not None else None)
+        return read_asf_amc(
+            p, fps=options.source_fps if options is not None else None, limits=limits
+        )
     raise ConfigError(
         f"{p}: unknown motion file type {p.suffix!r} (expected .bvh, or .amc with its .asf)"
     )

@@ -1,0 +1,115 @@
+"""Input and resource limits (config key ``limits``; docs/robustness.md).
+
+Hostile or mistaken input must fail early with a message naming the file and the limit, not
+exhaust memory: motion files are checked for size before they are read, their joint and frame
+counts while they are parsed, and the full space-time solve is replaced by the windowed solve
+when its estimated memory exceeds ``memory_gb``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mcmr.errors import ConfigError, FileFormatError
+
+# Peak memory of the full banded solve per frame and squared joint count (bytes): the
+# tracemalloc peaks of docs/performance.md (116-4000 frames, 40-160 joints) within 10 %, and
+# 10-25 % above the RSS growth measured over a solve (tests/test_limits.py).
+BYTES_PER_FRAME_JOINT2 = 720.0
+# What a job holds besides the solve (interpreter, libraries, scene), bytes.
+BASE_BYTES = 100e6
+
+
+@dataclass
+class Limits:
+    """Limits on what one job reads and solves; each one is a config key ``limits.<name>``.
+
+    Attributes:
+        max_file_mb: largest motion file (``.bvh``, ``.amc``, ``.asf``) read, MiB.
+        max_joints: most joints in one file's hierarchy (end sites included).
+        max_frames: most frames in one file, after resampling, and for ``sequence.loop_to``.
+        max_fps: highest frame rate, of a file and of ``sequence.fps``.
+        memory_gb: memory budget of one solve, GiB: a full solve estimated above it runs
+            windowed instead (:func:`fit_window`).
+    """
+
+    max_file_mb: float = 64.0
+    max_joints: int = 1000
+    max_frames: int = 100_000
+    max_fps: float = 1000.0
+    memory_gb: float = 4.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"limits.{f.name} must be a number > 0, got {v!r}")
+
+    @property
+    def max_file_bytes(self) -> int:
+        return int(self.max_file_mb * 2**20)
+
+
+def check_file_size(path: Path, limits: Limits, error: type[FileFormatError]) -> None:
+    """Raise ``error`` naming ``path`` when the file is larger than ``limits.max_file_mb``
+    (before anything is read; OSError from ``stat`` is the caller's to report)."""
+    size = path.stat().st_size
+    if size > limits.max_file_bytes:
+        raise error(
+            str(path),
+            None,
+            f"{size / 2**20:.1f} MiB is larger than limits.max_file_mb = {limits.max_file_mb:g} "
+            f"(raise it if this really is a motion file)",
+        )
+
+
+def solve_bytes(n_frames: int, n_joints: int) -> float:
+    """Estimated peak memory of a full (unwindowed) solve of ``n_frames`` x ``n_joints``, bytes.
+
+    The banded solver's storage grows with frames x (null-space size)^2, i.e. with n m^2; this
+    counts all joints of the scene as one problem, an upper bound when characters split into
+    independent groups.
+    """
+    return BASE_BYTES + BYTES_PER_FRAME_JOINT2 * n_frames * n_joints**2
+
+
+@dataclass(frozen=True)
+class WindowChoice:
+    """What :func:`fit_window` decided. ``window``: None when the full solve fits."""
+
+    window: int | None
+    estimate_gb: float
+    budget_gb: float
+
+    @property
+    def message(self) -> str:
+        return (
+            f"the full solve would need about {self.estimate_gb:.1f} GiB, more than "
+            f"limits.memory_gb = {self.budget_gb:g}: solving in windows of {self.window} frames "
+            f"(set solver.window to choose, or raise limits.memory_gb)"
+        )
+
+
+def fit_window(
+    limits: Limits, n_frames: int, n_joints: int, window: int | None, overlap: int
+) -> WindowChoice:
+    """The window to solve with: ``window`` if one is set, else None when the full solve's
+    estimate fits ``limits.memory_gb``, else the largest window that fits (a
+    :class:`ConfigError` when even ``2 * overlap + 3`` frames do not)."""
+    budget = limits.memory_gb * 2**30
+    est = solve_bytes(n_frames, n_joints)
+    if window is not None or est <= budget:
+        return WindowChoice(window, est / 2**30, limits.memory_gb)
+    fit = int(np.floor((budget - BASE_BYTES) / (BYTES_PER_FRAME_JOINT2 * n_joints**2)))
+    smallest = 2 * overlap + 3
+    if fit < smallest:
+        raise ConfigError(
+            f"{n_joints} joints: even a window of {smallest} frames (solver.window_overlap = "
+            f"{overlap}) needs more than limits.memory_gb = {limits.memory_gb:g}"
+        )
+    return WindowChoice(min(fit, n_frames), est / 2**30, limits.memory_gb)
