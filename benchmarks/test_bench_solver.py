@@ -67,7 +67,7 @@ def test_bench_method(benchmark, conf_dir, data_dir, real_scenes, seq, method):
     _record(benchmark, scene, result, peak, method=method, sequence=seq, solver=run.solver.kind)
 
 
-@pytest.mark.parametrize("solver", ["reference", "banded"])
+@pytest.mark.parametrize("solver", ["reference", "banded", "schur"])
 def test_bench_db_ws_high_five_solvers(benchmark, conf_dir, data_dir, real_scenes, solver):
     """The paper's headline case: DB-WS, high-five, 2.0x, k = 10 (paper: 0.41 s/frame)."""
     run = compose_run(
@@ -244,5 +244,54 @@ def test_bench_mcmr_against_db_ws(benchmark, conf_dir, data_dir, real_scenes, se
         ratio_max=float(np.max(ratios)),
         iterations_mcmr=iters["mcmr"],
         iterations_db_ws=iters["db_ws"],
+    )
+    assert result.stats["converged"] and result.stats["bone_err_max"] <= 1e-6
+
+
+@pytest.mark.parametrize(
+    "method, seq", [("db_ws", "high_five"), ("mcmr", "high_five"), ("mcmr", "threat")]
+)
+def test_bench_linear_solvers_one_run(benchmark, conf_dir, data_dir, real_scenes, method, seq):
+    """reference, banded and schur on one case, A at 2.0x, in one run (banded and schur
+    interleaved, 3 solves each; reference once). Records the median total s/frame of each,
+    the ratios, and the largest position difference to the reference (issue 14: schur at
+    most 4.1 ms/frame on DB-WS, 8 ms/frame on mcmr; >= 10x below the reference; 1e-6 m)."""
+    import time
+
+    runs = {
+        k: compose_run(
+            conf_dir, data_dir, f"method={method}", f"solver={k}", "target.scales=[2.0,1.0]"
+        )  # fmt: skip
+        for k in ("reference", "banded", "schur")
+    }
+    scene = real_scenes[seq]
+    times: dict[str, list[float]] = {k: [] for k in runs}
+    out = {}
+
+    def once(k):
+        t0 = time.perf_counter()
+        out[k], _ = solve(runs[k], scene)
+        times[k].append((time.perf_counter() - t0) / scene.n_frames)
+
+    def rounds():
+        once("reference")
+        for _ in range(3):
+            once("banded")
+            once("schur")
+        return out["schur"]
+
+    result = benchmark.pedantic(rounds, rounds=1, iterations=1)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    diff = {k: float(np.abs(out[k].positions - out["reference"].positions).max()) for k in out}
+    benchmark.extra_info.update(
+        method=method,
+        sequence=seq,
+        n_frames=scene.n_frames,
+        **{f"{k}_s_per_frame": v for k, v in med.items()},
+        reference_over_schur=med["reference"] / med["schur"],
+        banded_over_schur=med["banded"] / med["schur"],
+        paper_over_schur=0.41 / med["schur"],
+        **{f"{k}_max_diff_to_reference_m": v for k, v in diff.items()},
+        **{f"{k}_iterations": out[k].stats["iterations"] for k in out},
     )
     assert result.stats["converged"] and result.stats["bone_err_max"] <= 1e-6

@@ -149,7 +149,26 @@ def _extent(img, rgb, tol=40):
     return rows.max() - rows.min() if len(rows) else 0
 
 
+GREEN, BLUE = (44, 160, 44), (31, 119, 180)  # characters A and B
+
+
+def _panels(gif, k):
+    """Frame ``k`` of a source | result GIF: the two panels, legend strip cut off."""
+    gif.seek(k)
+    w, h = gif.size
+    frame = gif.convert("RGB")
+    return frame.crop((0, 0, w // 2, h - 30)), frame.crop((w // 2, 0, w, h - 30))
+
+
+def _height(pos, character, c):
+    """Vertical extent (m) of character ``c`` in one frame of positions."""
+    y = pos[character == c, 1]
+    return y.max() - y.min()
+
+
 def test_animate_one_run_gif_and_mp4(giant, tmp_path):
+    """The panels are drawn to scale: the ratio of A's to B's drawn height is the ratio of
+    their heights in the source and in the job's positions (lines 2 px wide on ~100-150 px)."""
     from PIL import Image
 
     r = mcmr("animate", str(giant), "--out", str(tmp_path / "anim"), "--step", "4")
@@ -157,20 +176,68 @@ def test_animate_one_run_gif_and_mp4(giant, tmp_path):
     gif = Image.open(tmp_path / "anim.gif")
     assert gif.n_frames == 29  # ceil(116 / 4)
     assert gif.size[0] > gif.size[1]  # source | result side by side
-    gif.seek(0)
-    w = gif.size[0]
-    frame = gif.convert("RGB")
-    src, res = (
-        frame.crop((0, 0, w // 2, gif.size[1] - 30)),
-        frame.crop((w // 2, 0, w, gif.size[1] - 30)),
-    )
-    green, blue = (44, 160, 44), (31, 119, 180)
-    assert 0.8 < _extent(src, green) / _extent(src, blue) < 1.25  # same size in the source
-    assert (
-        _extent(res, green) / _extent(res, blue) > 1.35
-    )  # A drawn visibly bigger (2.0x, knees bent)
+    z = np.load(giant / "retargeted.npz")
+    for k in (0, 16):  # frames 0 and 64 (the high five)
+        src, res = _panels(gif, k)
+        for img, pos in ((src, z["source"][4 * k]), (res, z["positions"][4 * k])):
+            want = _height(pos, z["character"], 0) / _height(pos, z["character"], 1)
+            assert _extent(img, GREEN) / _extent(img, BLUE) == pytest.approx(want, rel=0.03)
+    # DB-WS draws its 2.0x giant only 1.5x as tall as B at frame 0 (the source: 0.98x): it
+    # squats, knees flexed 101 deg against the source's 27 (docs/metrics.md). That is the
+    # paper's method failing, not the drawing: see the next test for method=mcmr.
     mp4 = tmp_path / "anim.mp4"
     assert mp4.is_file() and mp4.stat().st_size > 1000  # imageio-ffmpeg is a test dependency
+
+
+def _knee_flexion_deg(pos, names, parents, joints):
+    """(n, k) angle (deg) between the bone into each knee and the bone out of it, 0 = straight;
+    computed here from positions (the knee's only child is its foot)."""
+    out = []
+    for j in joints:
+        child = int(np.flatnonzero(parents == j)[0])
+        a, b = pos[:, j] - pos[:, parents[j]], pos[:, child] - pos[:, j]
+        cos = (a * b).sum(-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(b, axis=-1)
+        out.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    return np.stack(out, axis=1)
+
+
+@pytest.fixture(scope="module")
+def mcmr_giant(data_dir, tmp_path_factory):
+    """high_five, the project's own method, A at 2.0x (all 116 frames)."""
+    return _job(data_dir, tmp_path_factory.mktemp("mcmr") / "job", "method=mcmr",
+                "target.scales=[2.0,1.0]")  # fmt: skip
+
+
+def test_mcmr_giant_stands_on_straight_legs(mcmr_giant, tmp_path):
+    """method=mcmr keeps the giant's knees as the source's (no squat): its knee flexion stays
+    within a few degrees of the source's on average, and it is drawn twice as tall as the
+    source's A relative to B (frame 0: measured 1.98x; DB-WS's squatting giant: 1.53x)."""
+    import json
+
+    from PIL import Image
+
+    z = np.load(mcmr_giant / "retargeted.npz")
+    names = [str(n) for n in z["joint_names"]]
+    parents, character = z["parents"], z["character"]
+    knees = [j for j, n in enumerate(names) if n in ("LeftLeg", "RightLeg") and character[j] == 0]
+    assert len(knees) == 2
+    out = _knee_flexion_deg(z["positions"], names, parents, knees)
+    src = _knee_flexion_deg(z["source"], names, parents, knees)
+    assert 20 < src.mean() < 35  # the source's knees: about 27 deg on average
+    assert abs(out.mean() - src.mean()) < 5.0  # measured 1.7 deg (DB-WS: 73.5)
+    assert (out - src).max() < 30.0  # measured 16.3 deg at most (DB-WS: 102.5)
+    m = json.loads((mcmr_giant / "metrics.json").read_text())  # the same, as the job reports it
+    assert m["knee_flex_mean_deg_c0"] == pytest.approx(out.mean(), abs=1e-6)
+    assert m["knee_flex_mean_deg_source_c0"] == pytest.approx(src.mean(), abs=1e-6)
+    assert m["knee_flex_change_mean_deg_c0"] < 5.0 and m["knee_flexed30_frac_c0"] == 0.0
+    r = mcmr("animate", str(mcmr_giant), "--out", str(tmp_path / "m"), "--step", "20",
+             "--no-mp4")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    src_img, res_img = _panels(Image.open(tmp_path / "m.gif"), 0)
+    grown = (_extent(res_img, GREEN) / _extent(res_img, BLUE)) / (
+        _extent(src_img, GREEN) / _extent(src_img, BLUE)
+    )
+    assert 1.85 < grown < 2.1
 
 
 def test_animate_grid_of_runs(giant, data_dir, tmp_path):

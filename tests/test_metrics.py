@@ -58,7 +58,17 @@ def test_unchanged_motion_gives_zeros_and_unit_ratios():
         assert m[k] == pytest.approx(0.0, abs=1e-6), k
     for k in ("spine_squash", "accel_ratio", "jerk_ratio"):
         assert m[k] == pytest.approx(1.0, abs=1e-9), k
-    assert m["interaction_err_mean"] in (None, 0.0) and m["interaction_err_max"] in (None, 0.0)
+    # Known answer, counted here joint pair by joint pair: the sticks, 0.6 m apart, have 36
+    # (frame, A joint, B joint) samples closer than 0.3 m, all of them unchanged.
+    a, b = np.flatnonzero(s.character == 0), np.flatnonzero(s.character == 1)
+    close = sum(
+        np.linalg.norm(s.positions[f, i] - s.positions[f, j]) < SPEC.interaction_threshold
+        for f in range(s.n_frames)
+        for i in a
+        for j in b
+    )
+    assert close == 36 and m["interaction_pairs"] == close
+    assert m["interaction_err_mean"] == 0.0 and m["interaction_err_max"] == 0.0
     assert m["floor_penetration_max"] == 0.0
     assert m["foot_planted_frames"] > 0
 
@@ -149,14 +159,37 @@ def test_segment_distance_cases():
 def test_smoothness_known_acceleration():
     t = np.arange(10) / 10.0
     src = np.zeros((10, 1, 3))
-    src[:, 0, 0] = t  # constant velocity
+    src[:, 0, 0] = 0.5 * 1.0 * t**2  # constant acceleration 1 m/s^2 along x
     out = src.copy()
-    out[:, 0, 1] = 0.5 * 2.0 * t**2  # constant acceleration 2 m/s^2
+    out[:, 0, 1] = 0.5 * 2.0 * t**2  # plus 2 m/s^2 along y: |a| = sqrt(1 + 4)
     m = smoothness_metrics(out, src, fps=10.0)
-    assert m["accel_rms"] == pytest.approx(2.0)
-    assert m["accel_rms_source"] == pytest.approx(0.0, abs=1e-9)
-    assert m["accel_ratio"] is None or m["accel_ratio"] > 1e6
+    assert m["accel_rms"] == pytest.approx(np.sqrt(5.0), rel=1e-9)
+    assert m["accel_rms_source"] == pytest.approx(1.0, rel=1e-9)
+    assert m["accel_ratio"] == pytest.approx(np.sqrt(5.0), rel=1e-9)
     assert m["jerk_rms"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_smoothness_known_jerk_and_a_still_source():
+    t = np.arange(12) / 30.0
+    src = np.zeros((12, 2, 3))
+    src[:, 0, 2] = t**3  # jerk 6 m/s^3 on one of two joints: RMS over joints sqrt(36 / 2)
+    out = 2.0 * src  # jerk 12
+    m = smoothness_metrics(out, src, fps=30.0)
+    assert m["jerk_rms_source"] == pytest.approx(np.sqrt(18.0), rel=1e-9)
+    assert m["jerk_rms"] == pytest.approx(np.sqrt(72.0), rel=1e-9)
+    assert m["jerk_ratio"] == pytest.approx(2.0, rel=1e-9)
+    # Acceleration 6 t: RMS over the interior frames t_1..t_10 and both joints.
+    accel = 6 * t[1:-1]
+    assert m["accel_rms"] == pytest.approx(2 * np.sqrt((accel**2).mean() / 2), rel=1e-9)
+    # A source that does not move at all: the ratios are undefined (None), the RMS is not.
+    still = np.zeros_like(src)
+    m = smoothness_metrics(out, still, fps=30.0)
+    assert m["accel_ratio"] is None and m["jerk_ratio"] is None
+    assert m["accel_rms_source"] == 0.0 and m["jerk_rms"] == pytest.approx(np.sqrt(72.0))
+    # Too few frames for a third difference: undefined, and only that.
+    m = smoothness_metrics(out[:3], src[:3], fps=30.0)
+    assert m["jerk_rms"] is None and m["jerk_ratio"] is None
+    assert m["accel_rms"] == pytest.approx(2 * np.sqrt(accel[0] ** 2 / 2), rel=1e-9)
 
 
 def test_floor_and_skate():
@@ -265,6 +298,9 @@ def test_unsquatted_giant_is_clean():
     # No elbows named: undefined. The sticks' hands are within 0.3 m on every frame: every
     # frame interacts, so nothing is outside.
     assert m["elbow_flex_change_mean_deg_c0"] is None
+    a, b = s.character == 0, s.character == 1
+    gaps = np.linalg.norm(s.positions[:, a, None] - s.positions[:, None, b], axis=-1)
+    assert (gaps.min(axis=(1, 2)) < SPEC.interaction_threshold).all()  # every frame interacts
     assert m["disp_mean_outside_c0"] is None and m["disp_max_outside_c1"] is None
 
 

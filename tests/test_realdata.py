@@ -1,6 +1,7 @@
 """The issue's acceptance checks on the real CMU high-five (needs MCMR_DATA_DIR)."""
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -53,8 +54,34 @@ def test_all_methods_finish_exact_bones_finite(giant_results, high_five, name):
 
 
 def test_mesh_methods_report_connections(giant_results):
-    assert giant_results["db_ws"][0].stats["mean_connections"] == 12.0
-    assert 8 < giant_results["srp_wos"][0].stats["mean_connections"] < 14
+    # Delaunay on high_five's 40 joints: 10.55 neighbours per joint (9.8-11.6 per frame).
+    assert 10.0 < giant_results["srp_wos"][0].stats["mean_connections"] < 11.0
+
+
+def test_distance_mesh_links_each_joint_to_its_nearest_joints(giant_results, high_five):
+    """The distance-based mesh the solver used (source frames, N = 12) against an independent
+    k-d tree: on every frame each joint's neighbours are exactly its 12 nearest other joints
+    (the 12th and 13th nearest differ by at least 3e-5 m on high_five: no ties)."""
+    from scipy.spatial import cKDTree
+
+    meshes = giant_results["db_ws"][0].meshes
+    assert meshes.kind == "knn" and len(meshes.edges) == high_five.n_frames
+    undirected = []
+    for f, e in enumerate(meshes.edges):
+        pts = high_five.positions[f]
+        dist, nearest = cKDTree(pts).query(pts, k=14)
+        assert (dist[:, 13] - dist[:, 12]).min() > 1e-6  # no tie at the 12th neighbour
+        for j in range(high_five.n_joints):
+            assert set(e[e[:, 0] == j, 1]) == set(nearest[j, 1:13]) - {j}, (f, j)
+        undirected.append(2 * len({tuple(sorted(x)) for x in e.tolist()}) / high_five.n_joints)
+    # kNN is not symmetric: 14.0-14.6 distinct neighbours per joint (mean 14.3), not 12.
+    assert 13.5 < np.mean(undirected) < 15.0 and min(undirected) > 13.0
+    # At the high five the mesh links the characters, the two right hands to each other.
+    f, a, b = _contact_frame(high_five)
+    e = meshes.edges[f]
+    assert b in e[e[:, 0] == a, 1] and a in e[e[:, 0] == b, 1]
+    cross = high_five.character[e[:, 0]] != high_five.character[e[:, 1]]
+    assert 20 <= cross.sum() <= 60  # 36 of the 480 edges join A and B at frame 65
 
 
 def _contact_frame(scene):
@@ -84,9 +111,25 @@ def test_unit_scale_relative_acceleration_returns_source(conf_dir, data_dir, hig
     assert np.abs(result.positions - high_five.positions).max() <= 1e-6
 
 
+@pytest.mark.skipif(
+    not os.environ.get("CI"),
+    reason="off CI the real data is optional: tests that need it skip when it is absent",
+)
 def test_ci_has_the_data():
-    if os.environ.get("CI"):
-        assert os.environ.get("MCMR_DATA_DIR"), "CI must set MCMR_DATA_DIR"
+    """On CI every pinned data file is present, with its pinned size and SHA-256."""
+    import hashlib
+
+    from mcmr.io.data import MANIFEST
+
+    d = os.environ.get("MCMR_DATA_DIR")
+    assert d, "CI must set MCMR_DATA_DIR"
+    assert len(MANIFEST) >= 6
+    for entry in MANIFEST:
+        f = Path(d) / entry.path
+        assert f.is_file(), f"{entry.path} missing from MCMR_DATA_DIR={d}"
+        raw = f.read_bytes()
+        assert len(raw) == entry.size, entry.path
+        assert hashlib.sha256(raw).hexdigest() == entry.sha256, entry.path
 
 
 @pytest.fixture(scope="module")
@@ -111,8 +154,38 @@ def test_metrics_see_the_paper_posture_claims(giant_quality):
     # Paper, Fig. 4: SRP-WOS bends and squashes the giant's spine, DB-WS keeps it straight.
     assert giant_quality["srp_wos"]["spine_bend_deg"] > 2 * giant_quality["db_ws"]["spine_bend_deg"]
     assert giant_quality["srp_wos"]["spine_squash_c0"] < giant_quality["db_ws"]["spine_squash_c0"]
-    # SCMR keeps every bone direction: no posture change at all.
-    assert giant_quality["scmr"]["pose_dev_stiff_deg"] == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("floor", [None, 0.05])
+def test_scmr_scales_each_character_about_the_floor(conf_dir, data_dir, high_five, floor):
+    """SCMR, checked against a scaled copy of the source built here: each root keeps its
+    horizontal path and its height above the floor is multiplied by the character's scale,
+    every joint sits at root + scale * (its source offset from the root), so every bone has
+    its target length (exact to 1e-12) and the giant's feet are twice as high above the
+    (raised) floor as the source's."""
+    over = ["method=scmr", "target.scales=[2.0,1.0]"]
+    if floor is not None:
+        over.append(f"skeleton.floor_height={floor}")
+    run = _run_config(conf_dir, data_dir, *over)
+    floor_y = run.skeleton.floor_height
+    assert floor_y == (floor or 0.0)
+    result, lengths = solve(run, high_five)
+    out, src = result.positions, high_five.positions
+    for c, scale in enumerate((2.0, 1.0)):
+        r, jc = high_five.roots[c], high_five.character == c
+        root = src[:, r].copy()
+        root[:, 1] = floor_y + scale * (root[:, 1] - floor_y)
+        want = root[:, None] + scale * (src[:, jc] - src[:, [r]])
+        np.testing.assert_allclose(out[:, r], root, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(out[:, jc], want, rtol=0, atol=1e-9)
+        feet = [j for j in np.flatnonzero(jc) if high_five.joint_names[j] == "LeftToeBase"]
+        lift = out[:, feet, 1] - floor_y
+        np.testing.assert_allclose(lift, scale * (src[:, feet, 1] - floor_y), atol=1e-12)
+    b = high_five.bones
+    got = np.linalg.norm(out[:, b[:, 0]] - out[:, b[:, 1]], axis=-1)
+    want_len = high_five.source_lengths * np.where(high_five.bone_character == 0, 2.0, 1.0)
+    np.testing.assert_allclose(lengths, want_len, rtol=1e-15)
+    assert (np.abs(got - want_len) / want_len).max() <= 1e-12
 
 
 def test_scmr_is_the_scaled_reference(giant_quality):

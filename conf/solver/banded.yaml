@@ -15,3 +15,4 @@ split_groups: true      # solve characters no mesh edge connects as separate pro
 window: null            # frames per temporal window for long sequences (null: full solve)
 window_overlap: 20      # frames shared by consecutive windows (cross-faded)
 n_jobs: 1               # parallel window solves (joblib); 1 = sequential
+inexact_rtol: null      # intermediate morph steps solved to this residual by iterative solvers (schur)

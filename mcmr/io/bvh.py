@@ -96,8 +96,14 @@ def _floats(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> lis
         raise lines.fail(line, f"{what} has a non-numeric value in {toks}") from None
     if not all(np.isfinite(vals)):
         raise lines.fail(line, f"{what} has a non-finite value in {toks}")
+    if max(abs(v) for v in vals) > MAX_ABS_VALUE:
+        raise lines.fail(line, f"{what} has a value beyond +-{MAX_ABS_VALUE:g} in {toks}")
     return vals
 
+
+MAX_ABS_VALUE = 1e9
+"""Largest magnitude of an offset or channel value, in file units: beyond it forward
+kinematics could overflow (a capture in millimetres spans about 1e5)."""
 
 MAX_DEPTH = 256
 """Deepest joint nesting a BVH file may have (a human skeleton needs about 10)."""
@@ -249,6 +255,10 @@ def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -
     if bad.any():
         k = int(np.argwhere(bad)[0, 0])
         raise lines.fail(rows[k][0], f"frame {k} has a non-finite value")
+    big = np.abs(frames) > MAX_ABS_VALUE
+    if big.any():
+        k = int(np.argwhere(big)[0, 0])
+        raise lines.fail(rows[k][0], f"frame {k} has a value beyond +-{MAX_ABS_VALUE:g}")
 
     starts = np.cumsum([0] + [len(c) for c in channels[:-1]]).astype(np.int64)
     return BvhData(

@@ -75,7 +75,8 @@ def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
         for _ in range(budget):
             blocks = [con.rows(x, ctx) for con in problem.constraints]
             extra, where = stack_rows(n, m, blocks)
-            sol = linear.solve(c, linearise_bones(x, sc.bones, ctx.lengths), extra)
+            rtol = _inner_rtol(cfg, ctx.last, prev)
+            sol = linear.solve(c, linearise_bones(x, sc.bones, ctx.lengths), extra, rtol)
             for con, (f, e) in zip(problem.constraints, where, strict=True):
                 con.release(sol.lam_extra[f, e])
             rows = extra.total
@@ -99,6 +100,19 @@ def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
     viol = _violation(problem, x, ctx)
     kkt = kkt_residual(problem, x, c, ctx)
     return Solution(x, iters, err, kkt, viol, step_errors, rows, linear.name)
+
+
+def _inner_rtol(cfg: SolverConfig, last: bool, prev_err: float) -> float | None:
+    """Accuracy asked of an iterative linear solve (None: exact). Only the final step is
+    judged, so intermediate steps stop at ``inexact_rtol``; in the final step the tolerance
+    follows the outer iteration (inexact Newton): three orders below the current bone error,
+    so the linear error never limits the outer convergence, whose tests (bone error, KKT
+    residual) are computed exactly from the iterate."""
+    if cfg.inexact_rtol is None:
+        return None
+    if not last:
+        return cfg.inexact_rtol
+    return min(cfg.inexact_rtol, 1e-3 * prev_err)
 
 
 def _done(x, iters, err, kkt, viol, step_errors, rows, name) -> Solution:

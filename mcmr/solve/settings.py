@@ -20,7 +20,8 @@ class SolverConfig:
     """Solver settings (values come from ``conf/solver/*.yaml``).
 
     Attributes:
-        kind: linear solver: 'banded' (default, exact, linear in frames) or 'reference' (full KKT).
+        kind: linear solver: 'banded' (default, exact, linear in frames), 'schur' (energy
+            factorised once, constraints by PCG) or 'reference' (full KKT).
         morph_steps: k, equal steps from source to target bone lengths.
         w_acc: acceleration weight (paper: 0.2), on per-frame differences in metres by default.
         acceleration: 'absolute' (penalise output acceleration) or 'relative' (penalise deviation
@@ -40,6 +41,9 @@ class SolverConfig:
             active constraints' gradients, over the gradient's scale) must fall below this too.
         split_groups: solve characters that nothing couples as separate problems (exact).
         window, window_overlap, n_jobs: the windowed solve of long sequences.
+        inexact_rtol: relative residual at which an iterative linear solver (``schur``) may
+            stop in the intermediate morph steps (None: every solve exact); the final step is
+            always solved exactly.
     """
 
     kind: str = "banded"
@@ -58,6 +62,7 @@ class SolverConfig:
     window: int | None = None
     window_overlap: int = 20
     n_jobs: int = 1
+    inexact_rtol: float | None = None
 
     def __post_init__(self) -> None:
         checks = [
@@ -86,6 +91,11 @@ class SolverConfig:
             ("window", self.window is None or self.window >= 3, "null or an integer >= 3"),
             ("window_overlap", self.window_overlap >= 1, "an integer >= 1"),
             ("n_jobs", self.n_jobs >= 1 or self.n_jobs == -1, "an integer >= 1 (or -1: all)"),
+            (
+                "inexact_rtol",
+                self.inexact_rtol is None or 0 < self.inexact_rtol < 1,
+                "null or a number in (0, 1)",
+            ),
         ]
         for key, ok, want in checks:
             if not ok:

@@ -6,8 +6,13 @@ from mcmr.errors import ConfigError
 from mcmr.solvers.banded import BandedSolver
 from mcmr.solvers.base import KKTSolver
 from mcmr.solvers.reference import ReferenceSolver
+from mcmr.solvers.schur import SchurSolver
 
-SOLVERS: dict[str, type[KKTSolver]] = {"reference": ReferenceSolver, "banded": BandedSolver}
+SOLVERS: dict[str, type[KKTSolver]] = {
+    "reference": ReferenceSolver,
+    "banded": BandedSolver,
+    "schur": SchurSolver,
+}
 
 
 def make_solver(kind: str) -> KKTSolver:

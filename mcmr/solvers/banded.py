@@ -99,8 +99,13 @@ class BandedSolver:
         return Y, N, R, ab
 
     def solve(
-        self, c: np.ndarray, lin: BoneLinearisation, extra: FrameRows | None = None
+        self,
+        c: np.ndarray,
+        lin: BoneLinearisation,
+        extra: FrameRows | None = None,
+        rtol: float | None = None,
     ) -> KKTSolution:
+        del rtol  # exact
         n, s = self.n, self.s
         Y, N, R, ab = self.reduce(lin, extra)
         k = N.shape[2]

@@ -42,7 +42,14 @@ class KKTSolver(Protocol):
     def prepare(self, Q: sp.csc_matrix, n_frames: int, n_joints: int) -> None: ...
 
     def solve(
-        self, c: np.ndarray, lin: BoneLinearisation, extra: FrameRows | None = None
+        self,
+        c: np.ndarray,
+        lin: BoneLinearisation,
+        extra: FrameRows | None = None,
+        rtol: float | None = None,
     ) -> KKTSolution:
-        """The x and multipliers with Q x + H^T lam + A^T lam_extra = c, H x = h, A x = r."""
+        """The x and multipliers with Q x + H^T lam + A^T lam_extra = c, H x = h, A x = r.
+
+        ``rtol``: an iterative solver may stop at this relative residual (None: exact; direct
+        solvers are always exact)."""
         ...

@@ -26,8 +26,13 @@ class ReferenceSolver:
         self.Q = Q.tocsc()
 
     def solve(
-        self, c: np.ndarray, lin: BoneLinearisation, extra: FrameRows | None = None
+        self,
+        c: np.ndarray,
+        lin: BoneLinearisation,
+        extra: FrameRows | None = None,
+        rtol: float | None = None,
     ) -> KKTSolution:
+        del rtol  # exact
         if self.Q is None:
             raise SolverError("solver used before prepare()")
         H, h = lin.H, lin.h

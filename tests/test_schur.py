@@ -1,0 +1,141 @@
+"""The Schur-complement solver (energy factorised once, constraints by PCG) reaches the
+reference solver's solution, exactly when asked to and within its tolerance when not."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from helpers import CLASSES, two_sticks
+from test_banded import W
+from test_motion_quality import FOOT, MCMR, _sticks_pushed_together
+
+from mcmr.compose import compose_run_config
+from mcmr.energy import FrameRows, linearise_bones
+from mcmr.errors import ConfigError, SolverError
+from mcmr.methods import MESH_METHODS, get_method
+from mcmr.pipeline import load_scene, solve
+from mcmr.solve import SolverConfig, retarget
+from mcmr.solvers.reference import ReferenceSolver
+from mcmr.solvers.schur import SchurSolver
+from mcmr.stiffness import stiffness_weights
+from mcmr.targets import target_lengths
+
+
+def _random_energy(n, m, rng, same_axes):
+    """An SPD Q shaped like the energy: dense per-axis joint blocks per frame, diagonal
+    couplings to the frames one and two away, no cross-axis terms."""
+    blocks = []
+    for _ in range(n):
+        blk = np.zeros((3 * m, 3 * m))
+        X = rng.normal(size=(m, m))
+        for a in range(3):
+            if not same_axes:
+                X = rng.normal(size=(m, m))
+            blk[a::3, a::3] = X @ X.T + np.eye(m)
+        blocks.append(blk)
+    Q = sp.block_diag(blocks)
+    for off in (1, 2):
+        d = 0.3 * np.ones(3 * m * (n - off))
+        Q = Q + sp.diags([d, d], [off * 3 * m, -off * 3 * m])
+    return Q.tocsc()
+
+
+@pytest.mark.parametrize("same_axes", [True, False])
+def test_schur_solves_the_kkt_system_with_extra_rows(same_axes):
+    scene = two_sticks(7)
+    n, m = scene.n_frames, scene.n_joints
+    rng = np.random.default_rng(5)
+    Q = _random_energy(n, m, rng, same_axes)
+    lin = linearise_bones(scene.positions, scene.bones, 1.3 * scene.source_lengths)
+    c = rng.normal(size=3 * m * n)
+    rows = []  # a different number of rows per frame, none in frame 0
+    for f in range(1, n):
+        for _ in range(f % 3 + 1):
+            a = np.zeros(3 * m)
+            a[rng.integers(0, 3 * m, size=3)] = rng.normal(size=3)
+            rows.append((f, a, float(rng.normal())))
+    extra = FrameRows.from_rows(n, m, rows)
+    s, ref = SchurSolver(), ReferenceSolver()
+    s.prepare(Q, n, m)
+    ref.prepare(Q)
+    assert s.same_axes is same_axes and len(s.factors) == (1 if same_axes else 3)
+    for e in (None, extra):
+        got, want = s.solve(c, lin, e), ref.solve(c, lin, e)
+        np.testing.assert_allclose(got.x, want.x, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(got.lam, want.lam, atol=1e-8, rtol=0)
+        np.testing.assert_allclose(got.lam_extra, want.lam_extra, atol=1e-8, rtol=0)
+    first = s.cg_iterations[-1]
+    s.solve(c, lin, extra)  # warm start from the same problem's multipliers: nothing to do
+    assert first > 5 and s.cg_iterations[-1] <= 1
+    loose = SchurSolver()
+    loose.prepare(Q, n, m)
+    approx = loose.solve(c, lin, extra, rtol=1e-3)
+    He, he = extra.sparse()
+    H = sp.vstack([lin.H, He])
+    res = np.linalg.norm(H @ approx.x - np.concatenate([lin.h, he]))
+    assert 0 < loose.cg_iterations[-1] < first
+    assert res > 1e-8 * np.linalg.norm(he)  # it really stopped early...
+    assert np.abs(approx.x - want.x).max() < 0.05 * np.abs(want.x).max()  # ...near the answer
+
+
+@pytest.mark.parametrize("name", MESH_METHODS)
+@pytest.mark.parametrize("accel", ["absolute", "relative"])
+def test_schur_equals_reference_in_retargeting(name, accel):
+    scene = two_sticks(9)
+    S = stiffness_weights(scene.joint_names, CLASSES, W)  # anisotropic: three factors
+    lengths = target_lengths(scene, [1.5, 0.8])
+    out = {}
+    for kind, rtol in (("reference", None), ("schur", None), ("schur_inexact", 1e-5)):
+        cfg = SolverConfig(kind=kind.split("_")[0], acceleration=accel, inexact_rtol=rtol)
+        out[kind] = retarget(scene, lengths, get_method(name), S, cfg, n_neighbors=5)
+    ref = out["reference"].positions
+    assert out["schur"].stats["solver"] == "schur"
+    assert out["schur"].stats["iterations"] == out["reference"].stats["iterations"]
+    np.testing.assert_allclose(out["schur"].positions, ref, atol=1e-9, rtol=0)
+    inexact = np.abs(out["schur_inexact"].positions - ref).max()
+    assert 0 < inexact < 1e-6
+    assert out["schur_inexact"].stats["bone_err_max"] < 1e-6
+
+
+def test_schur_with_every_constraint_of_mcmr():
+    scene = _sticks_pushed_together()
+    lengths = target_lengths(scene, [1.6, 1.0])
+    radius = np.full(len(scene.bones), 0.05)
+    out = {}
+    for kind in ("banded", "schur"):
+        out[kind] = retarget(
+            scene, lengths, MCMR, None, SolverConfig(kind=kind, max_iter=300), n_neighbors=4,
+            foot_contact=FOOT, capsule_radius=radius,
+        )  # fmt: skip
+    a, b = out["schur"], out["banded"]
+    assert a.stats["active_rows"] > 0 and a.stats["planted_frames"] > 0
+    np.testing.assert_allclose(a.positions, b.positions, atol=1e-8)
+    assert a.stats["converged"] and a.positions[..., 1].min() >= -1e-9
+
+
+def test_schur_on_real_data_within_a_micrometre(data_dir):
+    base = [f"data_dir={data_dir}", "sequence.stop=70", "target.scales=[2.0,1.0]"]
+    banded = compose_run_config(*base, "solver=banded")
+    fast = compose_run_config(*base, "solver=schur")
+    assert fast.solver.inexact_rtol == 1e-5  # the schur config's own default
+    scene = load_scene(banded.sequence, banded.skeleton, banded.data_dir)
+    a, _ = solve(banded, scene)
+    b, _ = solve(fast, scene)
+    d = np.abs(a.positions - b.positions).max()
+    assert 1e-10 < d < 1e-6, d
+    assert b.stats["bone_err_max"] < 1e-6 and b.stats["kkt_residual"] < 1e-5
+
+
+def test_schur_rejects_what_it_cannot_solve():
+    scene = two_sticks(6)
+    n, m = scene.n_frames, scene.n_joints
+    N = 3 * m * n
+    cross = sp.identity(N) + sp.csr_matrix(([0.1, 0.1], ([0, 1], [1, 0])), shape=(N, N))
+    with pytest.raises(SolverError, match="cross-axis"):
+        SchurSolver().prepare(cross.tocsc(), n, m)
+    far = sp.identity(N) + sp.diags([np.full(N - 9 * m, 0.1)] * 2, [9 * m, -9 * m])
+    with pytest.raises(SolverError, match="at most two frames"):
+        SchurSolver().prepare(far.tocsc(), n, m)
+    with pytest.raises(SolverError, match="not positive definite.*solver.kind=banded"):
+        SchurSolver().prepare(sp.csc_matrix((N, N)), n, m)
+    with pytest.raises(ConfigError, match="solver.inexact_rtol"):
+        SolverConfig(inexact_rtol=2.0)
