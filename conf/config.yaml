@@ -4,7 +4,7 @@ defaults:
   - skeleton: cmu_mb
   - mesh: default
   - stiffness: paper
-  - solver: banded
+  - solver: auto
   - method: db_ws
   - metrics: default
   - _self_

@@ -9,6 +9,8 @@ mcmr export RUN_DIR [--out DIR] [--unit M]
                                   the result as BVH (one file per character) and CSV
 mcmr animate RUN_DIR... [--out FILE] [--step K]
                                   source and result(s) side by side: GIF (and MP4 with ffmpeg)
+mcmr view RUN_DIR... [--out FILE.html]
+                                  an offline 3D page: source and runs, frame slider, plots
 mcmr sequence add NAME FILE... [--unit M] [--fps F] [--drop-first-frame] [--contact J1 J2]
                                   a sequence config for your own capture (user config dir)
 mcmr data fetch [--from DIR] ...  fill the data directory with the motion files
@@ -235,6 +237,19 @@ def _animate(args: list[str]) -> int:
     return 0
 
 
+def _view(args: list[str]) -> int:
+    from mcmr.view import write_view
+
+    p = argparse.ArgumentParser(
+        prog="mcmr view", description="One offline HTML page: the source and runs in 3D."
+    )
+    p.add_argument("run_dirs", nargs="+", type=Path, help="job directories of one sequence")
+    p.add_argument("--out", type=Path, help="the page (default: RUN_DIR/view.html)")
+    ns = p.parse_args(args)
+    print(write_view(ns.run_dirs, ns.out or ns.run_dirs[0] / "view.html"))
+    return 0
+
+
 USAGE = __doc__ or ""
 
 
@@ -259,6 +274,8 @@ def main(argv: list[str] | None = None) -> int:
             return _export(rest)
         if cmd == "animate":
             return _animate(rest)
+        if cmd == "view":
+            return _view(rest)
     except McmrError as e:
         print(f"mcmr {cmd}: error: {e}", file=sys.stderr)
         return 1

@@ -17,10 +17,11 @@ import numpy as np
 
 from mcmr.errors import ConfigError, FileFormatError
 
-# Peak memory of the full banded solve per frame and squared joint count (bytes): the
-# tracemalloc peaks of docs/performance.md (116-4000 frames, 40-160 joints) within 10 %, and
-# 10-25 % above the RSS growth measured over a solve (tests/test_limits.py).
-BYTES_PER_FRAME_JOINT2 = 720.0
+# Peak memory of a full solve per frame and squared joint count (bytes), per linear solver:
+# about 1.3x the tracemalloc peaks (banded 546, schur 307 at 400 and 800 frames x 40 joints;
+# tests/test_limits.py) and above the RSS growth measured over a solve (banded 1.02, schur
+# 0.49-0.57 MB a frame at 40 joints). reference (SuperLU) is counted as banded.
+BYTES_PER_FRAME_JOINT2 = {"banded": 720.0, "schur": 380.0, "reference": 720.0}
 # What a job holds besides the solve (interpreter, libraries, scene), bytes.
 BASE_BYTES = 100e6
 
@@ -68,14 +69,15 @@ def check_file_size(path: Path, limits: Limits, error: type[FileFormatError]) ->
         )
 
 
-def solve_bytes(n_frames: int, n_joints: int) -> float:
-    """Estimated peak memory of a full (unwindowed) solve of ``n_frames`` x ``n_joints``, bytes.
+def solve_bytes(n_frames: int, n_joints: int, kind: str = "banded") -> float:
+    """Estimated peak memory of a full (unwindowed) solve of ``n_frames`` x ``n_joints`` with
+    the linear solver ``kind``, bytes.
 
-    The banded solver's storage grows with frames x (null-space size)^2, i.e. with n m^2; this
-    counts all joints of the scene as one problem, an upper bound when characters split into
-    independent groups.
+    Both solvers' storage grows with frames x (joints per frame)^2 (null-space blocks, per-frame
+    inverses and QR bases); this counts all joints of the scene as one problem, an upper bound
+    when characters split into independent groups.
     """
-    return BASE_BYTES + BYTES_PER_FRAME_JOINT2 * n_frames * n_joints**2
+    return BASE_BYTES + BYTES_PER_FRAME_JOINT2[kind] * n_frames * n_joints**2
 
 
 @dataclass(frozen=True)
@@ -96,16 +98,21 @@ class WindowChoice:
 
 
 def fit_window(
-    limits: Limits, n_frames: int, n_joints: int, window: int | None, overlap: int
+    limits: Limits,
+    n_frames: int,
+    n_joints: int,
+    window: int | None,
+    overlap: int,
+    kind: str = "banded",
 ) -> WindowChoice:
     """The window to solve with: ``window`` if one is set, else None when the full solve's
     estimate fits ``limits.memory_gb``, else the largest window that fits (a
     :class:`ConfigError` when even ``2 * overlap + 3`` frames do not)."""
     budget = limits.memory_gb * 2**30
-    est = solve_bytes(n_frames, n_joints)
+    est = solve_bytes(n_frames, n_joints, kind)
     if window is not None or est <= budget:
         return WindowChoice(window, est / 2**30, limits.memory_gb)
-    fit = int(np.floor((budget - BASE_BYTES) / (BYTES_PER_FRAME_JOINT2 * n_joints**2)))
+    fit = int(np.floor((budget - BASE_BYTES) / (BYTES_PER_FRAME_JOINT2[kind] * n_joints**2)))
     smallest = 2 * overlap + 3
     if fit < smallest:
         raise ConfigError(

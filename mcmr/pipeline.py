@@ -143,12 +143,25 @@ def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
     return result, lengths
 
 
+def linear_solver_kind(run: RunConfig) -> str:
+    """The linear solver a job uses: ``solver.kind``, with 'auto' resolved as the optimiser
+    does (:func:`mcmr.solve.optimizer.linear_solver_kind`: banded when the method adds
+    contact, floor or collision rows)."""
+    if run.solver.kind != "auto":
+        return run.solver.kind
+    m = run.method
+    return "banded" if (m.contacts or m.floor or m.collisions) else "schur"
+
+
 def fit_solver_memory(run: RunConfig, scene: Scene) -> SolverConfig:
     """``run.solver``, or a windowed copy of it when the full solve's estimated memory exceeds
     ``limits.memory_gb`` and no window is set (logged as a warning;
     :func:`mcmr.limits.fit_window`)."""
     s = run.solver
-    choice = fit_window(run.limits, scene.n_frames, scene.n_joints, s.window, s.window_overlap)
+    kind = linear_solver_kind(run)
+    choice = fit_window(
+        run.limits, scene.n_frames, scene.n_joints, s.window, s.window_overlap, kind
+    )
     if choice.window == s.window:
         return s
     log.warning("%s: %s", run.sequence.name, choice.message)
@@ -237,7 +250,8 @@ def job_metrics(
         "acceleration": run.solver.acceleration,
         "laplacian_target": run.solver.laplacian_target,
         "window": run.solver.window,
-        "memory_estimate_gb": solve_bytes(scene.n_frames, scene.n_joints) / 2**30,
+        "memory_estimate_gb": solve_bytes(scene.n_frames, scene.n_joints, linear_solver_kind(run))
+        / 2**30,
         "memory_budget_gb": run.limits.memory_gb,
     }
     out.update({k: v for k, v in result.stats.items() if not isinstance(v, list | tuple)})

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -142,27 +140,30 @@ def test_fit_window():
         fit_window(lim, 4000, 2000, None, 20)
 
 
-def test_memory_model_bounds_the_measured_peak(data_dir, tmp_path):
+@pytest.mark.parametrize("kind", ["banded", "schur"])
+def test_memory_model_bounds_the_measured_peak(data_dir, kind):
     """The estimate that decides the windowed fallback must not be below what a solve really
-    takes (RSS growth of a fresh process over the solve), and not far above it (a window
-    chosen from it would be needlessly small)."""
-    code = (
-        "import resource, sys; from mcmr.compose import compose_run_config;"
-        "from mcmr.pipeline import load_scene, solve;"
-        "run = compose_run_config('sequence.loop_to=400');"
-        "s = load_scene(run.sequence, run.skeleton, run.data_dir);"
-        "r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss; solve(run, s);"
-        "r1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss;"
-        "print(s.n_frames, s.n_joints, (r1 - r0) * 1024)"
-    )
-    env = {"MCMR_DATA_DIR": str(data_dir), "PATH": "/usr/bin:/bin"}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
-    assert out.returncode == 0, out.stderr
-    n, m, grown = (float(v) for v in out.stdout.split())
-    model = solve_bytes(int(n), int(m)) - BASE_BYTES
-    print(f"RSS growth {grown / 1e6:.0f} MB, model {model / 1e6:.0f} MB")
-    assert 0.6 * model <= grown <= 1.0 * model, (grown / 1e6, model / 1e6)
-    assert BYTES_PER_FRAME_JOINT2 * n * m**2 == pytest.approx(model)
+    allocates, and not far above it (a window chosen from it would be needlessly small).
+
+    Measured by tracemalloc (NumPy's allocations; deterministic, unlike the RSS on this machine,
+    where proactive reclaim trims it): 546 (banded) and 307 (schur) bytes per frame and joint²
+    at 400 and 800 frames; the RSS growth over a solve was 0.9-1.0x that at 400 frames."""
+    import tracemalloc
+
+    from mcmr.pipeline import solve
+
+    run = compose_run_config(f"data_dir={data_dir}", "sequence.loop_to=400", f"solver={kind}")
+    scene = load_scene(run.sequence, run.skeleton, run.data_dir)
+    tracemalloc.start()
+    try:
+        solve(run, scene)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    n, m = scene.n_frames, scene.n_joints
+    model = solve_bytes(n, m, kind) - BASE_BYTES
+    assert 0.6 * model <= peak <= model, (peak / 1e6, model / 1e6)
+    assert BYTES_PER_FRAME_JOINT2[kind] * n * m**2 == pytest.approx(model)
 
 
 def test_job_switches_to_windows_over_the_memory_budget(data_dir, tmp_path, caplog):
@@ -170,11 +171,11 @@ def test_job_switches_to_windows_over_the_memory_budget(data_dir, tmp_path, capl
     with caplog.at_level(logging.WARNING, logger="mcmr"):
         metrics = run_to_dir(run, tmp_path / "job")
     n = metrics["n_frames"]
-    est = solve_bytes(n, 40) / 2**30
+    est = solve_bytes(n, 40, "schur") / 2**30  # DB-WS: solver.kind=auto solves with schur
     assert metrics["memory_estimate_gb"] == pytest.approx(est) and est > 0.15
     window = metrics["window"]
     assert 43 <= window < n and metrics["windows"] >= 2
-    assert solve_bytes(window, 40) <= 0.15 * 2**30 < solve_bytes(window + 1, 40)
+    assert solve_bytes(window, 40, "schur") <= 0.15 * 2**30 < solve_bytes(window + 1, 40, "schur")
     assert f"solving in windows of {window} frames" in caplog.text
     saved = OmegaConf.load(tmp_path / "job/run_config.yaml")
     assert saved.solver.window == window  # the job's record says how it was solved

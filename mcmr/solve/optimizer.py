@@ -62,7 +62,7 @@ def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
     """Run the morph steps on one connected problem."""
     sc = problem.scene
     n, m = sc.n_frames, sc.n_joints
-    linear = make_solver(cfg.kind)
+    linear = make_solver(linear_solver_kind(cfg.kind, problem))
     linear.prepare(problem.Q, n, m)
     x = sc.positions.copy()
     iters, err, rows = 0, float("inf"), 0
@@ -100,6 +100,15 @@ def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
     viol = _violation(problem, x, ctx)
     kkt = kkt_residual(problem, x, c, ctx)
     return Solution(x, iters, err, kkt, viol, step_errors, rows, linear.name)
+
+
+def linear_solver_kind(kind: str, problem: Problem) -> str:
+    """``kind``, with 'auto' resolved: 'schur' for the paper's problems (bone rows only; 2.9x
+    faster than banded on DB-WS), 'banded' when the method adds contact, floor or collision
+    rows (near-dependent rows make the Schur system ill-conditioned: docs/performance.md)."""
+    if kind != "auto":
+        return kind
+    return "banded" if problem.constraints else "schur"
 
 
 def _inner_rtol(cfg: SolverConfig, last: bool, prev_err: float) -> float | None:

@@ -15,13 +15,17 @@ DIVERGENCE_ERR = 10.0
 """A relative bone error above this (1000%) during the outer loop counts as divergence."""
 
 
+SOLVER_KINDS = ("auto", "banded", "reference", "schur")
+
+
 @dataclass
 class SolverConfig:
     """Solver settings (values come from ``conf/solver/*.yaml``).
 
     Attributes:
-        kind: linear solver: 'banded' (default, exact, linear in frames), 'schur' (energy
-            factorised once, constraints by PCG) or 'reference' (full KKT).
+        kind: linear solver: 'banded' (exact, linear in frames), 'schur' (energy factorised
+            once, constraints by PCG), 'reference' (full KKT), or 'auto' (the config
+            default: schur for bone rows only, banded with contact/floor/collision rows).
         morph_steps: k, equal steps from source to target bone lengths.
         w_acc: acceleration weight (paper: 0.2), on per-frame differences in metres by default.
         acceleration: 'absolute' (penalise output acceleration) or 'relative' (penalise deviation
@@ -66,6 +70,7 @@ class SolverConfig:
 
     def __post_init__(self) -> None:
         checks = [
+            ("kind", self.kind in SOLVER_KINDS, f"one of {SOLVER_KINDS}"),
             ("morph_steps", self.morph_steps >= 1, "an integer >= 1"),
             ("w_acc", np.isfinite(self.w_acc) and self.w_acc >= 0, "a number >= 0"),
             (

@@ -20,7 +20,9 @@ def make_solver(kind: str) -> KKTSolver:
     try:
         return SOLVERS[kind]()
     except KeyError:
-        raise ConfigError(f"solver.kind must be one of {sorted(SOLVERS)}, got {kind!r}") from None
+        raise ConfigError(
+            f"solver.kind must be one of {sorted(SOLVERS) + ['auto']}, got {kind!r}"
+        ) from None
 
 
 __all__ = ["KKTSolver", "make_solver", "SOLVERS"]

@@ -1,0 +1,210 @@
+"""``mcmr view``: the offline 3D page, checked in a real (headless) Chromium.
+
+The browser tests need Chromium (``/usr/bin/chromium``, Debian package ``chromium``; .ci/run
+installs it) and the ``playwright`` package: off CI they skip when either is missing, saying
+so; under CI (``CI`` set) a missing browser is a failure.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mcmr.compose import compose_run_config
+from mcmr.errors import DataError
+from mcmr.pipeline import run_to_dir
+from mcmr.view import view_data, write_view
+
+METHODS = ("srp_wos", "srp_ws", "db_wos", "db_ws", "mcmr")
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROME_ARGS = [
+    "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    "--no-first-run",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def runs(data_dir, tmp_path_factory):
+    """The five methods on high_five, A at 2.0x (116 frames)."""
+    root = tmp_path_factory.mktemp("view_runs")
+    out = {}
+    for m in METHODS:
+        run = compose_run_config(f"data_dir={data_dir}", f"method={m}", "target.scales=[2.0,1.0]")
+        run_to_dir(run, root / m)
+        out[m] = root / m
+    return out
+
+
+@pytest.fixture(scope="module")
+def page_file(runs, tmp_path_factory):
+    return write_view([runs[m] for m in METHODS], tmp_path_factory.mktemp("view") / "view.html")
+
+
+def test_page_is_self_contained_and_small(page_file, runs):
+    text = page_file.read_text()
+    size = page_file.stat().st_size
+    assert size < 3 * 2**20, size  # issue 15: a 116-frame, two-person, five-method page < 3 MB
+    for bad in ("http://", "https://", 'src="', "<link"):  # nothing fetched from anywhere
+        assert bad not in text.replace("http://www.w3.org", ""), bad
+    data = json.loads(text.split('type="application/json">', 1)[1].split("</script>", 1)[0])
+    assert [p["method"] for p in data["panels"]] == ["source", *METHODS]
+    z = np.load(runs["mcmr"] / "retargeted.npz")
+    import base64
+
+    got = np.frombuffer(base64.b64decode(data["arrays"][-1]), "<f4").reshape(z["positions"].shape)
+    np.testing.assert_allclose(got, z["positions"], atol=1e-6)  # float32 of the real result
+    assert data["contact_names"] == ["RightHand", "RightHand"]
+    assert data["colours"][0] == "#2ca02c"  # A green, as in Figure 4
+
+
+def test_bad_runs_are_named(runs, data_dir, tmp_path):
+    other = tmp_path / "threat"
+    run_to_dir(
+        compose_run_config(f"data_dir={data_dir}", "sequence=threat", "sequence.stop=40"), other
+    )
+    with pytest.raises(DataError, match=rf"{other}: not the same sequence .*threat against high"):
+        view_data([runs["db_ws"], other])
+    with pytest.raises(DataError, match=r"nope: no such job directory"):
+        view_data([runs["db_ws"], tmp_path / "nope"])
+    failed = tmp_path / "failed"
+    failed.mkdir()
+    (failed / "status.json").write_text(
+        json.dumps({"status": "failed", "error_type": "ConvergenceError", "error": "no luck"})
+    )
+    with pytest.raises(DataError, match=r"failed: the job failed \(ConvergenceError: no luck\)"):
+        view_data([failed])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(DataError, match=r"empty: not a finished job directory"):
+        view_data([runs["db_ws"], empty])
+    assert not (tmp_path / "page.html").exists()
+
+
+def test_cli_writes_the_page(runs, tmp_path):
+    from helpers import mcmr
+
+    out = tmp_path / "v.html"
+    r = mcmr("view", str(runs["db_ws"]), str(runs["mcmr"]), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == str(out) and out.stat().st_size > 500_000
+    r = mcmr("view", str(runs["db_ws"]), str(tmp_path / "missing"))
+    assert r.returncode == 1 and "missing: no such job directory" in r.stderr
+
+
+# ---------------------------------------------------------------- in the browser
+@pytest.fixture(scope="module")
+def browser():
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        msg = "playwright is not installed (pip install -e '.[test]')"
+        if os.environ.get("CI"):
+            pytest.fail(msg)
+        pytest.skip(msg)
+    if CHROMIUM is None:
+        msg = "no Chromium on PATH (Debian: apt-get install chromium; .ci/run installs it)"
+        if os.environ.get("CI"):
+            pytest.fail(msg)
+        pytest.skip(msg)
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROME_ARGS)
+        yield b
+        b.close()
+
+
+def _open(browser, page_file: Path, hash_: str = "", offline: bool = True):
+    ctx = browser.new_context(viewport={"width": 1400, "height": 900}, offline=offline)
+    requests: list[str] = []
+    page = ctx.new_page()
+    errors: list[str] = []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("request", lambda r: requests.append(r.url))
+    page.goto(page_file.as_uri() + (f"#{hash_}" if hash_ else ""))
+    page.wait_for_function("document.body.dataset.ready === '1'", timeout=20_000)
+    return ctx, page, errors, requests
+
+
+def test_page_opens_offline_without_errors_and_fast(browser, page_file):
+    ctx, page, errors, requests = _open(browser, page_file)
+    try:
+        assert errors == []
+        # Only the page itself and its own data: URLs (the embedded three.js modules).
+        assert all(u.startswith(("file://", "data:")) for u in requests), requests
+        ready = page.evaluate("window.mcmrView.readyAt")
+        assert page.evaluate("window.mcmrView.panels") == 6
+        assert ready < 1000, ready  # issue 15: opens in under a second (ms since navigation)
+        assert page.locator("canvas").first.bounding_box()["width"] > 1000
+    finally:
+        ctx.close()
+
+
+def _canvas_png(page) -> np.ndarray:
+    import io
+
+    import matplotlib.image as mpimg
+
+    png = page.locator("#stage canvas").screenshot()
+    return mpimg.imread(io.BytesIO(png), format="png")[..., :3]
+
+
+def test_slider_changes_the_drawn_frame(browser, page_file):
+    ctx, page, errors, _ = _open(browser, page_file)
+    try:
+        before = _canvas_png(page)
+        fc = page.evaluate("window.mcmrView.contactFrame")
+        page.locator("#slider").fill(str(fc))
+        assert page.evaluate("document.body.dataset.frame") == str(fc)
+        assert page.locator("#frame").inner_text() == str(fc)
+        after = _canvas_png(page)
+        changed = np.abs(after - before).max(axis=-1) > 0.1
+        assert changed.mean() > 0.002, changed.mean()  # the skeletons moved
+        page.locator("#slider").fill("0")
+        np.testing.assert_allclose(_canvas_png(page), before, atol=0.02)  # and back
+        assert errors == []
+    finally:
+        ctx.close()
+
+
+def _extent(img: np.ndarray, colour: str) -> float:
+    """Vertical pixel extent of the pixels drawn in ``colour`` (unlit bones: exact colour,
+    antialiased edges tolerated)."""
+    rgb = np.array([int(colour[i : i + 2], 16) / 255 for i in (1, 3, 5)])
+    mask = np.abs(img - rgb).max(axis=-1) < 0.12
+    rows = np.flatnonzero(mask.any(axis=1))
+    assert len(rows) > 10, f"no pixels of {colour}"
+    return float(rows[-1] - rows[0])
+
+
+def test_contact_frame_shows_the_giant_twice_as_tall(browser, page_file, runs):
+    """Side view of the mcmr panel alone at the contact frame: A's drawn height over B's is
+    the height ratio in the positions (about 2), as the animation test checks in its GIF."""
+    data = view_data([runs[m] for m in METHODS])
+    fc = data["contact_frame"]
+    mcmr_panel = 1 + METHODS.index("mcmr")
+    z = np.load(runs["mcmr"] / "retargeted.npz")
+    pos, ch = z["positions"][fc], z["character"]
+    want = np.ptp(pos[ch == 0, 1]) / np.ptp(pos[ch == 1, 1])
+    assert 1.7 < want < 2.3
+    ctx, page, errors, _ = _open(browser, page_file, f"frame={fc}&side=1&panels={mcmr_panel}")
+    try:
+        img = _canvas_png(page)
+        ratio = _extent(img, data["colours"][0]) / _extent(img, data["colours"][1])
+        assert ratio == pytest.approx(want, rel=0.08), (ratio, want)
+        # The source alone: both about the same height (A unscaled there).
+        page.evaluate("location.hash = 'frame=%d&side=1&panels=0'; location.reload()" % fc)
+        page.wait_for_function("document.body.dataset.ready === '1'")
+        img = _canvas_png(page)
+        src = z["source"][fc]
+        want0 = np.ptp(src[ch == 0, 1]) / np.ptp(src[ch == 1, 1])
+        ratio0 = _extent(img, data["colours"][0]) / _extent(img, data["colours"][1])
+        assert ratio0 == pytest.approx(want0, rel=0.08) and ratio0 < 1.3
+        assert errors == []
+    finally:
+        ctx.close()
