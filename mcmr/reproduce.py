@@ -82,6 +82,11 @@ def reproduce(
         f"- [{e}]({e}/report.md): "
         + ", ".join(f"{v} {k}" for k, v in reports[e]["jobs"].items())
         + f"; this invocation ran {done[e].ok + done[e].failed}, skipped {done[e].skipped}"
+        + (
+            "; 3D: " + ", ".join(f"[{v.stem[5:]}]({e}/{v.name})" for v in reports[e]["views"])
+            if reports[e]["views"]
+            else ""
+        )
         for e in experiments
     )
     extra = (

@@ -64,6 +64,16 @@ def test_report_of_the_sweep(basic_sweep, tmp_path):
     c = (tmp_path / "rep" / "table1c.md").read_text()
     assert "DB-WS (s/frame)" in c and "paper DB-WS" in c and "0.41" in c
     assert (tmp_path / "rep" / "figure4_high_five.png").stat().st_size > 10_000
+    # The 3D page of the Figure-4 case, linked from report.md and report.html.
+    view = tmp_path / "rep" / "view_high_five.html"
+    assert view.stat().st_size > 500_000
+    assert "](view_high_five.html)" in (tmp_path / "rep" / "report.md").read_text()
+    index = (tmp_path / "rep" / "report.html").read_text()
+    assert "href='view_high_five.html'" in index and "href='table1a.html'" in index
+    from mcmr.view import view_data
+
+    data = view_data([root / "0"])
+    assert [p["method"] for p in data["panels"]] == ["source", "db_ws"]
 
 
 def test_joblib_launcher_gives_the_same_quality(basic_sweep, data_dir, tmp_path):

@@ -90,6 +90,59 @@ def write_figures(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
     return made
 
 
+def write_views(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
+    """One 3D page per sequence (:func:`mcmr.view.write_view`): the Figure-4 case (A at 2.0x,
+    the shortest clip, N = 12), one run per method in Figure 4's order."""
+    from mcmr.view import write_view
+
+    made: list[Path] = []
+    ok = df[df["status"] == "ok"]
+    if ok.empty:
+        return made
+    default_n = ok["n_neighbors"].isna() | (ok["n_neighbors"] == 12)
+    shortest = ok["n_frames"] == ok.groupby("sequence")["n_frames"].transform("min")
+    case = ok[ok["scales"].map(_a_at_2x) & shortest & default_n]
+    for seq, g in case.groupby("sequence"):
+        dirs = []
+        for m in plots.METHOD_ORDER:
+            hit = g[g["method"] == m]
+            if len(hit) and (Path(hit.iloc[0]["dir"]) / "retargeted.npz").is_file():
+                dirs.append(Path(hit.iloc[0]["dir"]))
+        if dirs:
+            made.append(write_view(dirs, out / f"view_{seq}.html", footer))
+    return made
+
+
+def write_index_html(out: Path, title: str, header: list[str], tables: list[tuple[str, str]],
+                     figs: list[Path], views: list[Path]) -> Path:  # fmt: skip
+    """``report.html``: the report's tables, figures and 3D pages, linked from one page."""
+    import html as h
+
+    rows = [f"<!-- {h.escape(x)} -->" for x in header]
+    rows += [
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        f"<title>{h.escape(title)}</title>",
+        "<style>body{font:14px system-ui,sans-serif;margin:1.5em;max-width:1100px}"
+        "img{max-width:100%;border:1px solid #ddd}</style></head><body>",
+        f"<h1>{h.escape(title)}</h1>",
+    ]
+    if views:
+        rows.append("<h2>Interactive 3D (source and every method, frame by frame)</h2><ul>")
+        rows += [f"<li><a href='{v.name}'>{h.escape(v.stem)}</a></li>" for v in views]
+        rows.append("</ul>")
+    rows.append("<h2>Tables</h2><ul>")
+    rows += [f"<li><a href='{n}.html'>{h.escape(t)}</a> (<a href='{n}.csv'>CSV</a>, "
+             f"<a href='{n}.md'>Markdown</a>)</li>" for n, t in tables]  # fmt: skip
+    rows.append("</ul>")
+    if figs:
+        rows.append("<h2>Figures</h2>")
+        rows += [f"<p><img src='{f.name}' alt='{h.escape(f.stem)}'></p>" for f in figs]
+    rows.append("</body></html>")
+    p = out / "report.html"
+    atomic_write_text(p, "\n".join(rows) + "\n")
+    return p
+
+
 def jobs_blas_of(df: pd.DataFrame) -> str:
     """The BLAS threads and kernels the jobs of ``df`` ran with (see mcmr.threads)."""
     threads, kernels = (
@@ -130,6 +183,8 @@ def write_report(
     )
     figs = write_figures(df, out, footer)
     files += figs
+    views = write_views(df, out, footer)
+    files += views
     counts = status_counts(df)
     lines = [*(f"<!-- {h} -->" for h in header), "", "# Sweep report", ""]
     lines.append("Sweeps: " + ", ".join(f"`{d}`" for d in dirs))
@@ -148,8 +203,18 @@ def write_report(
             ),
             "",
         ]
+    if views:
+        lines += [
+            "## Interactive 3D pages (open in a browser; they work offline)",
+            "",
+            *(f"- [{v.stem}]({v.name})" for v in views),
+            "",
+        ]
     lines += sections
     lines += [f"![{f.stem}]({f.name})\n" for f in figs]
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
     files.append(out / "report.md")
-    return {"jobs": counts, "files": files, "frame": df}
+    files.append(
+        write_index_html(out, "Sweep report", header, [(n, t) for n, t, _ in TABLES], figs, views)
+    )
+    return {"jobs": counts, "files": files, "frame": df, "views": views}
