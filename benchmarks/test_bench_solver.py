@@ -248,6 +248,7 @@ def test_bench_mcmr_against_db_ws(benchmark, conf_dir, data_dir, real_scenes, se
     assert result.stats["converged"] and result.stats["bone_err_max"] <= 1e-6
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "method, seq", [("db_ws", "high_five"), ("mcmr", "high_five"), ("mcmr", "threat")]
 )

@@ -18,10 +18,13 @@ import numpy as np
 from mcmr.errors import ConfigError, FileFormatError
 
 # Peak memory of a full solve per frame and squared joint count (bytes), per linear solver:
-# about 1.3x the tracemalloc peaks (banded 546, schur 307 at 400 and 800 frames x 40 joints;
-# tests/test_limits.py) and above the RSS growth measured over a solve (banded 1.02, schur
-# 0.49-0.57 MB a frame at 40 joints). reference (SuperLU) is counted as banded.
-BYTES_PER_FRAME_JOINT2 = {"banded": 720.0, "schur": 380.0, "reference": 720.0}
+# about 1.3x the tracemalloc peaks (banded 546, schur 215 at 400 and 800 frames x 40 joints;
+# tests/test_limits.py) and above the RSS growth measured over a solve (banded 1.02 MB a frame
+# at 400 frames, schur 0.35 at 4000; 40 joints). reference (SuperLU) is counted as banded.
+BYTES_PER_FRAME_JOINT2 = {"banded": 720.0, "schur": 280.0, "reference": 720.0}
+# Memory of loading a motion per joint and frame (local transforms, quaternions, forward
+# kinematics; tracemalloc peak of motion_from_bvh: 168 B), bytes.
+LOAD_BYTES_PER_JOINT_FRAME = 200.0
 # What a job holds besides the solve (interpreter, libraries, scene), bytes.
 BASE_BYTES = 100e6
 
@@ -56,17 +59,40 @@ class Limits:
         return int(self.max_file_mb * 2**20)
 
 
-def check_file_size(path: Path, limits: Limits, error: type[FileFormatError]) -> None:
-    """Raise ``error`` naming ``path`` when the file is larger than ``limits.max_file_mb``
-    (before anything is read; OSError from ``stat`` is the caller's to report)."""
-    size = path.stat().st_size
-    if size > limits.max_file_bytes:
-        raise error(
+def check_load(limits: Limits, n_frames: int, n_joints: int) -> str | None:
+    """A message when loading ``n_frames`` x ``n_joints`` (the file's whole tree) would need
+    more than ``limits.memory_gb``, else None. Each limit alone allows a file of 1000 joints
+    and 100,000 frames, 17 GB once loaded; this bounds the product."""
+    need = LOAD_BYTES_PER_JOINT_FRAME * n_frames * n_joints
+    if need <= limits.memory_gb * 2**30:
+        return None
+    return (
+        f"{n_frames} frames x {n_joints} joints need about {need / 2**30:.1f} GiB to load, "
+        f"more than limits.memory_gb = {limits.memory_gb:g}"
+    )
+
+
+def read_limited(path: Path, limits: Limits, error: type[FileFormatError]) -> bytes:
+    """The bytes of ``path``; ``error`` naming it when the file is larger than
+    ``limits.max_file_mb`` (checked from ``stat`` before reading, and by reading at most one
+    byte more, for a file that grows or misreports its size). OSError is the caller's."""
+
+    def too_big(size: float) -> FileFormatError:
+        return error(
             str(path),
             None,
             f"{size / 2**20:.1f} MiB is larger than limits.max_file_mb = {limits.max_file_mb:g} "
             f"(raise it if this really is a motion file)",
         )
+
+    cap = limits.max_file_bytes
+    if path.stat().st_size > cap:
+        raise too_big(path.stat().st_size)
+    with open(path, "rb") as f:
+        raw = f.read(cap + 1)
+    if len(raw) > cap:
+        raise too_big(len(raw))
+    return raw
 
 
 def solve_bytes(n_frames: int, n_joints: int, kind: str = "banded") -> float:
@@ -104,19 +130,23 @@ def fit_window(
     window: int | None,
     overlap: int,
     kind: str = "banded",
+    n_jobs: int = 1,
 ) -> WindowChoice:
     """The window to solve with: ``window`` if one is set, else None when the full solve's
     estimate fits ``limits.memory_gb``, else the largest window that fits (a
-    :class:`ConfigError` when even ``2 * overlap + 3`` frames do not)."""
+    :class:`ConfigError` when even ``2 * overlap + 3`` frames do not). ``n_jobs`` windows are
+    solved at once (each in its own process), so each gets that share of the budget."""
     budget = limits.memory_gb * 2**30
     est = solve_bytes(n_frames, n_joints, kind)
     if window is not None or est <= budget:
         return WindowChoice(window, est / 2**30, limits.memory_gb)
+    budget /= max(1, n_jobs)
     fit = int(np.floor((budget - BASE_BYTES) / (BYTES_PER_FRAME_JOINT2[kind] * n_joints**2)))
     smallest = 2 * overlap + 3
     if fit < smallest:
         raise ConfigError(
             f"{n_joints} joints: even a window of {smallest} frames (solver.window_overlap = "
             f"{overlap}) needs more than limits.memory_gb = {limits.memory_gb:g}"
+            + (f" shared by solver.n_jobs = {n_jobs}" if n_jobs > 1 else "")
         )
     return WindowChoice(min(fit, n_frames), est / 2**30, limits.memory_gb)

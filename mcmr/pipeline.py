@@ -159,8 +159,9 @@ def fit_solver_memory(run: RunConfig, scene: Scene) -> SolverConfig:
     :func:`mcmr.limits.fit_window`)."""
     s = run.solver
     kind = linear_solver_kind(run)
+    jobs = (os.cpu_count() or 1) if s.n_jobs == -1 else s.n_jobs
     choice = fit_window(
-        run.limits, scene.n_frames, scene.n_joints, s.window, s.window_overlap, kind
+        run.limits, scene.n_frames, scene.n_joints, s.window, s.window_overlap, kind, jobs
     )
     if choice.window == s.window:
         return s

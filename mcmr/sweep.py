@@ -161,7 +161,7 @@ def run_sweep(
             run, err, scene = None, None, None
             try:
                 run = parse_run_config(_compose_job(compose, job_overrides))
-                key = repr((run.sequence, run.skeleton, run.data_dir))
+                key = repr((run.sequence, run.skeleton, run.data_dir, run.limits))
                 if key not in scenes and not (resume and is_complete(out / str(i), job_overrides)):
                     scenes[key] = load_scene(run.sequence, run.skeleton, run.data_dir, run.limits)
                 scene = scenes.get(key)

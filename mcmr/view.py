@@ -17,6 +17,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -71,6 +72,24 @@ def _run_config(run_dir: Path) -> dict[str, Any]:
         return OmegaConf.to_container(OmegaConf.load(run_dir / RUN_CONFIG))  # type: ignore[return-value]
     except Exception:  # noqa: BLE001 - a job written by hand may lack it: defaults then
         return {}
+
+
+def _script_json(obj: Any) -> str:
+    """JSON that cannot end or re-open the <script> it sits in: <, > and & escaped as
+    \\u003c, \\u003e, \\u0026 (valid JSON, read back unchanged)."""
+    text = json.dumps(obj, allow_nan=False)
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
+def _finite(obj: Any) -> Any:
+    """``obj`` with non-finite floats as None (JSON has no NaN)."""
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
 
 
 def _b64(a: np.ndarray) -> str:
@@ -156,7 +175,7 @@ def view_data(run_dirs: list[str | Path]) -> dict[str, Any]:
                         "penetration_max",
                         "spine_bend_deg_c0",
                     )  # fmt: skip
-                    if k in m and m[k] is not None
+                    if isinstance(m.get(k), int | float) and np.isfinite(m[k])
                 },
             }
         )
@@ -193,17 +212,18 @@ def write_view(run_dirs: list[str | Path], out: str | Path, footer: str = "") ->
     """Write the page for ``run_dirs`` (one sequence) to ``out``; returns its path."""
     data = view_data(run_dirs)
     data["footer"] = footer
-    page = VIEW_TEMPLATE.read_text()
     imports = {
         "three": _module_url("three.module.min.js"),
         "three/addons/controls/OrbitControls.js": _module_url("OrbitControls.js"),
     }
-    page = (
-        page.replace("__TITLE__", html.escape(data["title"]))
-        .replace("__IMPORTMAP__", json.dumps({"imports": imports}))
-        # "</" cannot end the data script early once escaped
-        .replace("__DATA__", json.dumps(data).replace("</", "<\\/"))
-    )
+    values = {
+        "TITLE": html.escape(data["title"]),
+        "IMPORTMAP": _script_json({"imports": imports}),
+        "DATA": _script_json(_finite(data)),
+    }
+    # One pass: a value that happens to contain a marker is not substituted again.
+    page = re.sub(r"__(TITLE|IMPORTMAP|DATA)__", lambda m: values[m.group(1)],
+                  VIEW_TEMPLATE.read_text())  # fmt: skip
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out, page)

@@ -77,9 +77,10 @@ def test_asf_amc_limits(data_dir, tmp_path):
     asf, amc = data_dir / "cmu_asf_amc/20.asf", data_dir / "cmu_asf_amc/20_11.amc"
     skel = read_asf(asf)
     n_bones = len(skel.bones)
+    assert len(read_asf(asf, Limits(max_joints=n_bones + 1)).bones) == n_bones  # root + bones
     with pytest.raises(AsfAmcError, match=rf"20\.asf:\d+: more than limits\.max_joints = "
-                       rf"{n_bones - 1} bones"):  # fmt: skip
-        read_asf(asf, Limits(max_joints=n_bones - 1))
+                       rf"{n_bones} joints \(the root and its bones\)"):  # fmt: skip
+        read_asf(asf, Limits(max_joints=n_bones))
     text = amc.read_text()
     full = parse_amc(text, skel, "20_11.amc")
     with pytest.raises(AsfAmcError, match=r"20_11\.amc:\d+: more than limits\.max_frames = 10 "):
@@ -146,8 +147,8 @@ def test_memory_model_bounds_the_measured_peak(data_dir, kind):
     allocates, and not far above it (a window chosen from it would be needlessly small).
 
     Measured by tracemalloc (NumPy's allocations; deterministic, unlike the RSS on this machine,
-    where proactive reclaim trims it): 546 (banded) and 307 (schur) bytes per frame and joint²
-    at 400 and 800 frames; the RSS growth over a solve was 0.9-1.0x that at 400 frames."""
+    where proactive reclaim trims it): 546 (banded) and 215 (schur) bytes per frame and joint²
+    at 400 and 800 frames."""
     import tracemalloc
 
     from mcmr.pipeline import solve
@@ -167,15 +168,15 @@ def test_memory_model_bounds_the_measured_peak(data_dir, kind):
 
 
 def test_job_switches_to_windows_over_the_memory_budget(data_dir, tmp_path, caplog):
-    run = compose_run_config(f"data_dir={data_dir}", "limits.memory_gb=0.15")
+    run = compose_run_config(f"data_dir={data_dir}", "limits.memory_gb=0.12")
     with caplog.at_level(logging.WARNING, logger="mcmr"):
         metrics = run_to_dir(run, tmp_path / "job")
     n = metrics["n_frames"]
     est = solve_bytes(n, 40, "schur") / 2**30  # DB-WS: solver.kind=auto solves with schur
-    assert metrics["memory_estimate_gb"] == pytest.approx(est) and est > 0.15
+    assert metrics["memory_estimate_gb"] == pytest.approx(est) and est > 0.12
     window = metrics["window"]
     assert 43 <= window < n and metrics["windows"] >= 2
-    assert solve_bytes(window, 40, "schur") <= 0.15 * 2**30 < solve_bytes(window + 1, 40, "schur")
+    assert solve_bytes(window, 40, "schur") <= 0.12 * 2**30 < solve_bytes(window + 1, 40, "schur")
     assert f"solving in windows of {window} frames" in caplog.text
     saved = OmegaConf.load(tmp_path / "job/run_config.yaml")
     assert saved.solver.window == window  # the job's record says how it was solved
@@ -216,3 +217,51 @@ def test_joint_name_checks_are_linear_in_joints(tmp_path):
         times.append(best)
         assert m.skeleton.n_joints == n + 1  # end sites dropped, rotating joints kept
     assert times[1] / times[0] < 9.0, times
+
+
+def test_frames_times_joints_is_bounded_before_loading():
+    """Each limit alone allows 1000 joints and 100,000 frames (17 GB once loaded, from a
+    640 KB file of CHANNELS 0 joints): the product is checked at the Frames line."""
+    body = ["HIERARCHY", "ROOT r", "{", "OFFSET 0 0 0", "CHANNELS 3 Xposition Yposition Zposition"]
+    for k in range(998):
+        body += [f"JOINT k{k}", "{", "OFFSET 0 1 0", "CHANNELS 0", "}"]
+    body += ["}", "MOTION", "Frames: 100000", "Frame Time: 0.01"]
+    text = "\n".join(body) + "\n"
+    line = len(body) - 1
+    with pytest.raises(BvhError, match=rf"w\.bvh:{line}: 100000 frames x 999 joints need about "
+                       r"18\.6 GiB to load, more than limits\.memory_gb = 4"):  # fmt: skip
+        parse_bvh(text, "w.bvh")
+    short = text.replace("Frames: 100000", "Frames: 2") + "0 0 0\n0 0 0\n"
+    assert parse_bvh(short, "w.bvh").n_frames == 2
+
+
+def test_resampling_is_bounded_by_memory_too(tmp_path):
+    p = tmp_path / "w.bvh"
+    p.write_text(wide_bvh(40, frames=101, frame_time="0.1"))  # 10 s
+    with pytest.raises(ConfigError, match=r"resampled to 1000 frames/s, 10001 frames x 81 joints"):
+        load_motion(p, LoadOptions(fps=1000.0, limits=Limits(memory_gb=0.1)))
+
+
+def test_parallel_windows_share_the_budget():
+    lim = Limits(memory_gb=1.0)
+    one = fit_window(lim, 4000, 40, None, 20, n_jobs=1).window
+    two = fit_window(lim, 4000, 40, None, 20, n_jobs=2).window
+    assert solve_bytes(two, 40) <= 2**30 / 2 < solve_bytes(two + 1, 40) and two < one
+    with pytest.raises(ConfigError, match="shared by solver.n_jobs = 64"):
+        fit_window(lim, 4000, 40, None, 20, n_jobs=64)
+
+
+def test_sweep_jobs_with_other_limits_do_not_share_a_loaded_scene(data_dir, tmp_path):
+    """The scene cache of an in-process sweep is keyed by the limits too: a job with a
+    tighter limit must not reuse the scene a looser job loaded."""
+    from mcmr.sweep import run_sweep
+
+    s = run_sweep(
+        [f"data_dir={data_dir}", "sequence.stop=50", "solver.morph_steps=2",
+         "limits.max_frames=100000,10"],
+        tmp_path / "sw", False, "limits",
+    )  # fmt: skip
+    assert (s.ok, s.failed) == (1, 1)
+    st = [json.loads(p.read_text()) for p in sorted((tmp_path / "sw").glob("*/status.json"))]
+    failed = [x for x in st if x["status"] == "failed"]
+    assert "exceed limits.max_frames = 10" in failed[0]["error"]

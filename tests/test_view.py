@@ -211,3 +211,64 @@ def test_contact_frame_shows_the_giant_twice_as_tall(browser, page_file, runs):
         assert errors == []
     finally:
         ctx.close()
+
+
+def _hostile_copy(runs, tmp_path) -> Path:
+    """A copy of the DB-WS job whose label would break a page that pasted it into HTML or a
+    script, with a NaN metric (JSON has none)."""
+    d = tmp_path / "odd"
+    shutil.copytree(runs["db_ws"], d)
+    m = json.loads((d / "metrics.json").read_text())
+    m["method_label"] = "</script><!--<script> a<b&c"
+    m["contact_kept"] = float("nan")
+    (d / "metrics.json").write_text(json.dumps(m))
+    return d
+
+
+def _one_character(runs, tmp_path) -> Path:
+    """A job directory with character A only (as `mcmr sequence add NAME FILE` allows)."""
+    d = tmp_path / "solo"
+    d.mkdir()
+    z = dict(np.load(runs["db_ws"] / "retargeted.npz"))
+    keep = z["character"] == 0
+    assert (z["parents"][keep] < keep.sum()).all()  # A's joints come first, parents inside
+    z.update(
+        positions=z["positions"][:, keep], source=z["source"][:, keep],
+        joint_names=z["joint_names"][keep], parents=z["parents"][keep],
+        character=z["character"][keep], character_names=z["character_names"][:1],
+    )  # fmt: skip
+    np.savez(d / "retargeted.npz", **z)
+    (d / "metrics.json").write_text(json.dumps({"sequence": "solo", "method": "db_ws"}))
+    return d
+
+
+def test_hostile_labels_and_nan_stay_data(runs, tmp_path):
+    page = write_view([_hostile_copy(runs, tmp_path)], tmp_path / "p.html").read_text()
+    blob = page.split('type="application/json">', 1)[1].split("</script>", 1)[0]
+    assert "<" not in blob and ">" not in blob  # nothing the HTML parser could act on
+    data = json.loads(blob)
+    assert data["panels"][1]["label"] == "</script><!--<script> a<b&c"
+    assert "contact_kept" not in data["panels"][1]["summary"]  # NaN: no value, not "NaN"
+    solo = view_data([_one_character(runs, tmp_path)])
+    assert solo["contact_pair"] is None and solo["contact_frame"] == 0
+    assert solo["character_names"] == ["A"] and solo["n_joints"] == 20
+
+
+@pytest.mark.browser
+def test_odd_pages_open_without_errors(browser, runs, tmp_path):
+    for name, d in (
+        ("odd", _hostile_copy(runs, tmp_path)),
+        ("solo", _one_character(runs, tmp_path)),
+    ):
+        f = write_view([d], tmp_path / f"{name}.html")
+        ctx, page, errors, _ = _open(browser, f)
+        try:
+            assert errors == [], (name, errors)
+            if name == "odd":  # the label is shown as text
+                assert "</script><!--<script> a<b&c" in page.locator("#numbers").inner_text()
+            else:
+                assert not page.locator("#tocontact").is_visible()
+                page.locator("#slider").fill("30")
+                assert page.evaluate("document.body.dataset.frame") == "30"
+        finally:
+            ctx.close()

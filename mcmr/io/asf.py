@@ -53,7 +53,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from mcmr.errors import AsfAmcError, ConfigError
-from mcmr.limits import Limits, check_file_size
+from mcmr.limits import Limits, check_load, read_limited
 
 DEFAULT_AMC_FPS: float = 120.0
 """Frame rate assumed for an AMC file (which stores none): CMU's capture rate."""
@@ -311,9 +311,11 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
         elif key == ":bonedata":
             while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
                 bno, bt = lines.next("'begin'")
-                if len(raw_bones) >= limits.max_joints:
+                if len(raw_bones) + 1 >= limits.max_joints:  # the root is a joint too
                     raise lines.fail(
-                        bno, f"more than limits.max_joints = {limits.max_joints} bones"
+                        bno,
+                        f"more than limits.max_joints = {limits.max_joints} joints (the root "
+                        f"and its bones)",
                     )
                 if bt != ["begin"]:
                     raise lines.fail(bno, f"expected 'begin' in :bonedata, got {' '.join(bt)!r}")
@@ -493,6 +495,8 @@ def parse_amc(
                 )
             if len(values) >= limits.max_frames:
                 raise lines.fail(no, f"more than limits.max_frames = {limits.max_frames} frames")
+            if (msg := check_load(limits, len(values) + 1, 2 * len(order))) is not None:
+                raise lines.fail(no, msg)  # bones and their end points
             cur = {}
             values.append(cur)
             frame_line.append(no)
@@ -588,8 +592,7 @@ def parse_amc(
 
 def _read_text(path: Path, limits: Limits) -> str:
     try:
-        check_file_size(path, limits, AsfAmcError)
-        raw = path.read_bytes()
+        raw = read_limited(path, limits, AsfAmcError)
     except FileNotFoundError:
         raise AsfAmcError(str(path), None, "file not found") from None
     except OSError as e:

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from mcmr.errors import BvhError
-from mcmr.limits import Limits, check_file_size
+from mcmr.limits import Limits, check_load, read_limited
 
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -217,6 +217,8 @@ def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -
         raise lines.fail(no, f"negative frame count {n_frames}")
     if n_frames > limits.max_frames:
         raise lines.fail(no, f"{n_frames} frames exceed limits.max_frames = {limits.max_frames}")
+    if (msg := check_load(limits, n_frames, len(names))) is not None:
+        raise lines.fail(no, msg)
     no, toks = lines.next("'Frame Time: t'")
     if len(toks) != 3 or toks[:2] != ["Frame", "Time:"]:
         raise lines.fail(no, f"expected 'Frame Time: t', got {' '.join(toks)!r}")
@@ -280,8 +282,7 @@ def read_bvh(path: str | Path, limits: Limits | None = None) -> BvhData:
     p = Path(path)
     limits = limits or Limits()
     try:
-        check_file_size(p, limits, BvhError)
-        raw = p.read_bytes()
+        raw = read_limited(p, limits, BvhError)
     except FileNotFoundError:
         raise BvhError(str(p), None, "file not found") from None
     except OSError as e:

@@ -20,7 +20,7 @@ from mcmr.errors import ConfigError
 from mcmr.io.asf import AsfAmcData, read_asf_amc
 from mcmr.io.bvh import BvhData, forward_kinematics, local_transforms, read_bvh, resample_transforms
 from mcmr.joints import JointSelection, select_joints
-from mcmr.limits import Limits
+from mcmr.limits import Limits, check_load
 from mcmr.motion import Motion
 
 
@@ -217,6 +217,8 @@ def _fk(
                 f"{where}: resampling {hi - lo} frames from {fps:g} to {options.fps:g} frames/s "
                 f"gives {n_out} frames, more than limits.max_frames = {lim.max_frames}"
             )
+        if (msg := check_load(lim, n_out, len(data.names))) is not None:
+            raise ConfigError(f"{where}: resampled to {options.fps:g} frames/s, {msg}")
         if not np.isclose(options.fps, fps, rtol=1e-6):
             rot, trans = resample_transforms(rot, trans, fps, options.fps)
         fps = float(options.fps)
@@ -279,4 +281,4 @@ def load_bvh_motion(
     path: str | Path, options: LoadOptions, selection: JointSelection | None = None
 ) -> Motion:
     """Read ``path`` and return its motion in metres (see :func:`motion_from_bvh`)."""
-    return motion_from_bvh(read_bvh(path), options, selection or JointSelection())
+    return motion_from_bvh(read_bvh(path, options.limits), options, selection or JointSelection())

@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import pandas as pd
 
+from mcmr.errors import McmrError
 from mcmr.io.atomic import atomic_write_text
 from mcmr.provenance import header_lines, jobs_blas, provenance
 from mcmr.report import plots
 from mcmr.report.collect import collect, long_format, status_counts
 from mcmr.report.tables import quality_table, table_1a, table_1b, table_1c, to_markdown, write_table
+
+log = logging.getLogger("mcmr")
 
 TABLES = (
     ("table1a", "Table 1a: pre-processing time per frame and connections per joint", table_1a),
@@ -109,7 +113,10 @@ def write_views(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
             if len(hit) and (Path(hit.iloc[0]["dir"]) / "retargeted.npz").is_file():
                 dirs.append(Path(hit.iloc[0]["dir"]))
         if dirs:
-            made.append(write_view(dirs, out / f"view_{seq}.html", footer))
+            try:
+                made.append(write_view(dirs, out / f"view_{seq}.html", footer))
+            except McmrError as e:  # one sequence's page must not stop the report
+                log.warning("no 3D page for %s: %s", seq, e)
     return made
 
 

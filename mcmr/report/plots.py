@@ -61,6 +61,8 @@ def contact_frame(source: np.ndarray, joint_names, character, contact: list[str]
         if len(idx) == 2:
             return int(np.argmin(np.linalg.norm(source[:, idx[0]] - source[:, idx[1]], axis=1)))
     a, b = source[:, character == 0], source[:, character == 1]
+    if a.shape[1] == 0 or b.shape[1] == 0:  # one character: no contact, the first frame
+        return 0
     d = np.linalg.norm(a[:, :, None] - b[:, None], axis=-1).min(axis=(1, 2))
     return int(np.argmin(d))
 

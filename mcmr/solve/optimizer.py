@@ -20,7 +20,7 @@ from mcmr.solve.result import Solution
 from mcmr.solve.settings import DIVERGENCE_ERR, SolverConfig
 from mcmr.solve.terms import StepContext
 from mcmr.solvers import make_solver
-from mcmr.solvers.frames import frame_bases
+from mcmr.solvers.frames import row_space_bases
 
 VIOLATION_TOL = 1e-4
 """Contact, floor and collision constraints must hold to this (metres) at the final step."""
@@ -36,7 +36,7 @@ def kkt_residual(problem: Problem, x: np.ndarray, c: np.ndarray, ctx: StepContex
     Qx = problem.Q @ xf
     g = (Qx - c).reshape(n, 3 * m)
     extra, _ = stack_rows(n, m, [con.rows(x, ctx) for con in problem.constraints])
-    Y, _, _, _ = frame_bases(linearise_bones(x, sc.bones, ctx.lengths), extra)
+    Y = row_space_bases(linearise_bones(x, sc.bones, ctx.lengths), extra)
     r = g - np.einsum("nij,nj->ni", Y, np.einsum("nij,ni->nj", Y, g))
     return float(np.linalg.norm(r) / max(np.linalg.norm(c), np.linalg.norm(Qx), 1e-300))
 
@@ -121,7 +121,7 @@ def _inner_rtol(cfg: SolverConfig, last: bool, prev_err: float) -> float | None:
         return None
     if not last:
         return cfg.inexact_rtol
-    return min(cfg.inexact_rtol, 1e-3 * prev_err)
+    return max(1e-12, min(cfg.inexact_rtol, 1e-3 * prev_err))
 
 
 def _done(x, iters, err, kkt, viol, step_errors, rows, name) -> Solution:

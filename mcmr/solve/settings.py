@@ -46,8 +46,9 @@ class SolverConfig:
         split_groups: solve characters that nothing couples as separate problems (exact).
         window, window_overlap, n_jobs: the windowed solve of long sequences.
         inexact_rtol: relative residual at which an iterative linear solver (``schur``) may
-            stop in the intermediate morph steps (None: every solve exact); the final step is
-            always solved exactly.
+            stop in the intermediate morph steps (None: every solve exact); in the final step
+            its tolerance follows the bone error (three orders below it, at least 1e-12), and
+            the final tests (bone error, KKT residual) are computed exactly.
     """
 
     kind: str = "banded"

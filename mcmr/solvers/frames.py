@@ -52,3 +52,20 @@ def frame_bases(lin: BoneLinearisation, extra: FrameRows | None = None):
         )
     pad = np.arange(k)[None, :] >= (k - counts)[:, None]
     return Y, R, N, pad
+
+
+def row_space_bases(lin: BoneLinearisation, extra: FrameRows | None = None) -> np.ndarray:
+    """(n, s, B+E): per frame, an orthonormal basis of the span of its constraint rows (zero
+    columns past the frame's rows), by a reduced QR: what a projection onto the rows needs,
+    without :func:`frame_bases`' null-space columns (a third of the memory at 40 joints)."""
+    Hb = lin.frame_blocks()  # (n, B, s)
+    n, B, s = Hb.shape
+    E = 0 if extra is None else extra.A.shape[1]
+    if E == 0:
+        return np.linalg.qr(np.swapaxes(Hb, 1, 2), mode="reduced")[0]
+    Y = np.zeros((n, s, B + E))
+    for e in np.unique(extra.count):
+        fr = np.flatnonzero(extra.count == e)
+        H = np.concatenate([Hb[fr], extra.A[fr, :e]], axis=1)
+        Y[fr, :, : B + e] = np.linalg.qr(np.swapaxes(H, 1, 2), mode="reduced")[0]
+    return Y
