@@ -8,8 +8,9 @@ per-frame plot of the contact gap and each character's lowest foot height linked
 slider. Positions are stored as float32, base64. Colours and names as in Figure 4 (the scaled
 character A green).
 
-Three.js rather than plotly: plotly's offline bundle alone is about 4.6 MB, over the 3 MB a
-two-person, five-method page may take; three.js is 0.69 MB and draws skeletons as solid bones.
+Three.js rather than plotly: plotly's offline bundle alone (``plotly.min.js`` of plotly 7.2.0
+from PyPI) is 4.8 MB, over the 3 MB a two-person, five-method page may take; three.js's module
+is 0.69 MB (0.92 MB as base64) and draws skeletons as solid bones with an orbit camera.
 """
 
 from __future__ import annotations
