@@ -486,21 +486,30 @@ def segment_distances(p0, p1, q0, q1) -> np.ndarray:
     return segment_closest(p0, p1, q0, q1)[2]
 
 
+def capsule_radii(
+    joint_names, bones: np.ndarray, bone_class: Mapping[str, str],
+    radius: Mapping[str, float], why: str = "",
+) -> np.ndarray:  # fmt: skip
+    """(B,) capsule radius of each bone (child joint's class -> radius), metres; a bone
+    without a class or radius is a ConfigError naming it (``why``: who needs it)."""
+    out = []
+    for child, _ in bones:
+        name = joint_names[child]
+        cls = bone_class.get(name)
+        if cls is None or cls not in radius:
+            raise ConfigError(
+                f"skeleton.bone_class: bone {name!r} has no capsule class with a radius "
+                f"in metrics.capsule_radius{why}"
+            )
+        out.append(float(radius[cls]))
+    return np.asarray(out)
+
+
 def penetration_metrics(pos: np.ndarray, sk: Skeletons, spec: MetricsSpec) -> tuple[float, float]:
     """(deepest capsule overlap between bones of different characters (m), fraction of frames
     deeper than ``spec.penetration_depth``)."""
     b = sk.bones
-    radius = []
-    for child, _ in b:
-        name = sk.joint_names[child]
-        cls = spec.bone_class.get(name)
-        if cls is None or cls not in spec.radius:
-            raise ConfigError(
-                f"skeleton.bone_class: bone {name!r} has no capsule class with a radius "
-                f"in metrics.capsule_radius"
-            )
-        radius.append(spec.radius[cls])
-    radius = np.asarray(radius)
+    radius = capsule_radii(sk.joint_names, b, spec.bone_class, spec.radius)
     bc = sk.character[b[:, 0]]
     ia, ib = np.nonzero(bc[:, None] < bc[None, :])
     if len(ia) == 0:

@@ -17,13 +17,14 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig
-from mcmr.errors import ConfigError, ValidationError
+from mcmr.errors import ValidationError
 from mcmr.io.atomic import atomic_write, atomic_write_text, write_json
 from mcmr.io.data import locate
 from mcmr.io.motion_file import LoadOptions, load_motion
 from mcmr.joints import JointSelection
 from mcmr.limits import Limits, fit_window, solve_bytes
 from mcmr.metrics import Skeletons, compute_metrics, contact_gap_metrics
+from mcmr.metrics import capsule_radii as bone_capsule_radii
 from mcmr.motion import Motion
 from mcmr.scene import Character, Scene, make_scene
 from mcmr.scenes import loop_with_reverse
@@ -172,17 +173,10 @@ def fit_solver_memory(run: RunConfig, scene: Scene) -> SolverConfig:
 def capsule_radii(run: RunConfig, scene: Scene) -> np.ndarray:
     """(B,) capsule radius of each bone at scale 1 (``skeleton.bone_class`` ->
     ``metrics.capsule_radius``), metres."""
-    out = []
-    for child, _ in scene.bones:
-        name = scene.joint_names[child]
-        cls = run.skeleton.bone_class.get(name)
-        if cls is None or cls not in run.metrics.capsule_radius:
-            raise ConfigError(
-                f"skeleton.bone_class: bone {name!r} has no capsule class with a radius in "
-                f"metrics.capsule_radius (method.collisions needs one for every bone)"
-            )
-        out.append(float(run.metrics.capsule_radius[cls]))
-    return np.asarray(out)
+    return bone_capsule_radii(
+        scene.joint_names, scene.bones, run.skeleton.bone_class, run.metrics.capsule_radius,
+        " (method.collisions needs one for every bone)",
+    )  # fmt: skip
 
 
 TIMED = ("t_pre", "t_retarget")
