@@ -272,3 +272,26 @@ def test_odd_pages_open_without_errors(browser, runs, tmp_path):
                 assert page.evaluate("document.body.dataset.frame") == "30"
         finally:
             ctx.close()
+
+
+@pytest.mark.browser
+def test_overlay_colours_runs_by_method(browser, page_file):
+    """Side by side, bones have the characters' colours; overlaid, each run its method's."""
+    mcmr_panel = 1 + METHODS.index("mcmr")
+
+    def share(img, colour):
+        rgb = np.array([int(colour[i : i + 2], 16) / 255 for i in (1, 3, 5)])
+        return (np.abs(img - rgb).max(axis=-1) < 0.08).mean()
+
+    shares = {}
+    for mode in ("", "&overlay=1"):
+        ctx, page, errors, _ = _open(browser, page_file, f"frame=60&panels={mcmr_panel}{mode}")
+        try:
+            img = _canvas_png(page)
+            shares[mode] = (share(img, "#2ca02c"), share(img, "#17becf"))
+            assert errors == []
+        finally:
+            ctx.close()
+    (green_side, cyan_side), (green_over, cyan_over) = shares[""], shares["&overlay=1"]
+    assert green_side > 1e-4 and cyan_side < 1e-5, shares
+    assert cyan_over > 1e-4 and green_over < 1e-5, shares
