@@ -139,3 +139,11 @@ def test_schur_rejects_what_it_cannot_solve():
         SchurSolver().prepare(sp.csc_matrix((N, N)), n, m)
     with pytest.raises(ConfigError, match="solver.inexact_rtol"):
         SolverConfig(inexact_rtol=2.0)
+    s = SchurSolver()
+    s.prepare(_random_energy(n, m, np.random.default_rng(1), True), n, m)
+    a = np.zeros(3 * m)
+    a[4] = 1.0
+    twice = FrameRows.from_rows(n, m, [(2, a, 0.1), (2, a, 0.1)])  # the same row twice
+    lin = linearise_bones(scene.positions, scene.bones, scene.source_lengths)
+    with pytest.raises(SolverError, match="frame are linearly dependent"):
+        s.solve(np.zeros(N), lin, twice)

@@ -26,10 +26,10 @@ def character_groups(scene: Scene, meshes: InteractionMeshes) -> list[np.ndarray
         return a
 
     ch = scene.character
-    pairs = np.unique(
-        np.concatenate([np.stack([ch[e[:, 0]], ch[e[:, 1]]], 1) for e in meshes.edges]), axis=0
-    )
-    for a, b in pairs:
+    e = np.concatenate(meshes.edges)
+    link = np.zeros((C, C), dtype=bool)  # characters joined by an edge in some frame
+    link[ch[e[:, 0]], ch[e[:, 1]]] = True
+    for a, b in np.argwhere(link):
         ra, rb = find(int(a)), find(int(b))
         if ra != rb:
             parent[ra] = rb

@@ -70,12 +70,12 @@ class SchurSolver:
                 ) from None
         self.same_axes = same
         # Each frame's own per-axis (m x m) block, inverted: the preconditioner's Q_ii^-1.
-        blocks = np.empty((3, n, m, m))
+        blocks = np.zeros((3, n, m, m))
         for a in range(3):
-            A = axes[a]
-            for i in range(n):
-                sl = slice(i * m, (i + 1) * m)
-                blocks[a, i] = A[sl, sl].toarray()
+            c = axes[a].tocoo()  # canonical: no duplicate entries
+            fr = c.row // m
+            own = fr == c.col // m
+            blocks[a, fr[own], c.row[own] % m, c.col[own] % m] = c.data[own]
         self.block_inv = np.linalg.inv(blocks)  # (3, n, m, m)
         self.Q, self.n, self.m, self.s = Q, n, m, s
         self.lam_prev = None
@@ -163,17 +163,22 @@ class SchurSolver:
             P = np.where(live[:, :, None] & live[:, None, :], P, 0.0)
             f, r = np.nonzero(~live)
             P[f, r, r] = 1.0
+        # P is SPD unless a frame's rows are (nearly) dependent: a Cholesky pivot that keeps
+        # less than 1e-10 of its diagonal says so (round-off alone keeps ~1e-16 of it).
         try:
-            np.linalg.cholesky(P)  # a test: P is SPD unless a frame's rows are dependent
+            L = np.linalg.cholesky(P)
+            ok = (np.diagonal(L, axis1=1, axis2=2) ** 2 / np.diagonal(P, axis1=1, axis2=2)).min()
         except np.linalg.LinAlgError:
+            ok = 0.0
+        if not ok > 1e-10:
             raise SolverError(
                 "the constraint rows of a frame are linearly dependent (schur preconditioner "
-                "not positive definite)"
-            ) from None
-        Pinv = np.linalg.inv(P)  # applied ~100 times: one batched product beats two solves
+                "singular)"
+            )
+        Pinv = np.linalg.inv(P)  # applied ~30-100 times: one product beats two solves
 
         def prec(r: np.ndarray) -> np.ndarray:
-            return np.einsum("nij,nj->ni", Pinv, r)
+            return np.matmul(Pinv, r[..., None])[..., 0]
 
         qc = self._qinv(c.reshape(n, s))
         b = np.where(live, (Cs @ qc.ravel()).reshape(n, R) - h, 0.0)
