@@ -147,8 +147,8 @@ def test_memory_model_bounds_the_measured_peak(data_dir, kind):
     allocates, and not far above it (a window chosen from it would be needlessly small).
 
     Measured by tracemalloc (NumPy's allocations; deterministic, unlike the RSS on this machine,
-    where proactive reclaim trims it): 546 (banded) and 215 (schur) bytes per frame and joint²
-    at 400 and 800 frames."""
+    where the same solve's growth read 224 MB alone and 36 MB inside the full suite): 546
+    (banded) and 215 (schur) bytes per frame and joint² at 400 and 800 frames."""
     import tracemalloc
 
     from mcmr.pipeline import solve
