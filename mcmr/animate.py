@@ -7,7 +7,6 @@ same axes in every panel, so a scaled character is visibly scaled; one colour pe
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
@@ -19,7 +18,7 @@ import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
 
 from mcmr.errors import ConfigError, DataError  # noqa: E402
-from mcmr.pipeline import METRICS_JSON, OUTPUT_NPZ  # noqa: E402
+from mcmr.pipeline import read_outputs  # noqa: E402
 from mcmr.report.plots import OTHER_COLOURS, SCALED_COLOUR, _view_axes  # noqa: E402
 
 COLOURS = (SCALED_COLOUR, *OTHER_COLOURS)
@@ -40,19 +39,6 @@ def ffmpeg_path() -> str | None:
         return None
 
 
-def _load(run_dir: Path) -> dict:
-    f = run_dir / OUTPUT_NPZ
-    if not f.is_file():
-        raise DataError(f"{run_dir} is not a finished job directory: {OUTPUT_NPZ} is missing")
-    with np.load(f) as z:
-        d = {k: z[k] for k in z.files}
-    try:
-        d["metrics"] = json.loads((run_dir / METRICS_JSON).read_text())
-    except (OSError, ValueError):
-        d["metrics"] = {}
-    return d
-
-
 def animate(
     run_dirs: list[str | Path],
     out: str | Path,
@@ -69,7 +55,7 @@ def animate(
     """
     if step < 1:
         raise ConfigError(f"animate: step must be >= 1, got {step}")
-    runs = [_load(Path(d)) for d in run_dirs]
+    runs = [read_outputs(d) for d in run_dirs]
     src = runs[0]["source"]
     for d, r in zip(run_dirs, runs, strict=True):
         if r["source"].shape != src.shape or not np.allclose(r["source"], src):

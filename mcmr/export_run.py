@@ -12,7 +12,7 @@ from mcmr.errors import DataError
 from mcmr.io.data import locate
 from mcmr.io.export import write_bvh, write_positions_csv
 from mcmr.io.motion_file import SourceFrames, read_motion_data, source_frames
-from mcmr.pipeline import OUTPUT_NPZ, RUN_CONFIG, joint_selection, load_options
+from mcmr.pipeline import OUTPUT_NPZ, RUN_CONFIG, joint_selection, load_options, read_outputs
 from mcmr.scenes import ping_pong_indices
 
 
@@ -25,9 +25,7 @@ def load_run(run_dir: str | Path, data_dir: str | None = None) -> tuple[RunConfi
     run = parse_run_config(OmegaConf.load(d / RUN_CONFIG))
     if data_dir is not None:
         run.data_dir = data_dir
-    with np.load(d / OUTPUT_NPZ) as z:
-        out = {k: z[k] for k in z.files}
-    return run, out
+    return run, read_outputs(d)
 
 
 def character_sources(run: RunConfig, z: dict) -> list[SourceFrames]:

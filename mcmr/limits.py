@@ -72,10 +72,10 @@ def check_load(limits: Limits, n_frames: int, n_joints: int) -> str | None:
     )
 
 
-def read_limited(path: Path, limits: Limits, error: type[FileFormatError]) -> bytes:
-    """The bytes of ``path``; ``error`` naming it when the file is larger than
-    ``limits.max_file_mb`` (checked from ``stat`` before reading, and by reading at most one
-    byte more, for a file that grows or misreports its size). OSError is the caller's."""
+def read_limited_text(path: Path, limits: Limits, error: type[FileFormatError]) -> str:
+    """The text of ``path`` (UTF-8, else Latin-1); ``error`` naming it when it is missing,
+    unreadable, or larger than ``limits.max_file_mb`` (checked from ``stat`` before reading, and
+    by reading at most one byte more, for a file that grows or misreports its size)."""
 
     def too_big(size: float) -> FileFormatError:
         return error(
@@ -86,13 +86,21 @@ def read_limited(path: Path, limits: Limits, error: type[FileFormatError]) -> by
         )
 
     cap = limits.max_file_bytes
-    if path.stat().st_size > cap:
-        raise too_big(path.stat().st_size)
-    with open(path, "rb") as f:
-        raw = f.read(cap + 1)
+    try:
+        if path.stat().st_size > cap:
+            raise too_big(path.stat().st_size)
+        with open(path, "rb") as f:
+            raw = f.read(cap + 1)
+    except FileNotFoundError:
+        raise error(str(path), None, "file not found") from None
+    except OSError as e:
+        raise error(str(path), None, f"cannot read: {e.strerror}") from None
     if len(raw) > cap:
         raise too_big(len(raw))
-    return raw
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
 
 
 def solve_bytes(n_frames: int, n_joints: int, kind: str = "banded") -> float:

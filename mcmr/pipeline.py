@@ -7,6 +7,7 @@ name, then rename) and ``metrics.json`` last, so a directory with ``metrics.json
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import os
 import traceback
@@ -17,7 +18,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig
-from mcmr.errors import ValidationError
+from mcmr.errors import DataError, ValidationError
 from mcmr.io.atomic import atomic_write, atomic_write_text, write_json
 from mcmr.io.data import locate
 from mcmr.io.motion_file import LoadOptions, load_motion
@@ -279,6 +280,32 @@ def write_outputs(out_dir: Path, scene: Scene, result: RetargetResult, metrics: 
     atomic_write(out_dir / OUTPUT_NPZ, w)
     write_json(out_dir / METRICS_JSON, metrics)
     write_json(out_dir / STATUS_JSON, {"status": "ok"})
+
+
+def read_outputs(run_dir: str | os.PathLike) -> dict[str, Any]:
+    """A finished job's ``retargeted.npz`` arrays, and its ``metrics.json`` as ``metrics``
+    ({} when absent). A missing directory, a failed job (its error quoted) or one without
+    outputs is a DataError naming the directory."""
+    d = Path(run_dir)
+    if not d.is_dir():
+        raise DataError(f"{d}: no such job directory")
+    try:
+        st = json.loads((d / STATUS_JSON).read_text())
+    except (OSError, ValueError):
+        st = {}
+    if st.get("status") == "failed":
+        raise DataError(
+            f"{d}: the job failed ({st.get('error_type', 'error')}: {st.get('error', '?')})"
+        )
+    if not (d / OUTPUT_NPZ).is_file():
+        raise DataError(f"{d}: not a finished job directory ({OUTPUT_NPZ} is missing)")
+    with np.load(d / OUTPUT_NPZ) as z:
+        out: dict[str, Any] = {k: z[k] for k in z.files}
+    try:
+        out["metrics"] = json.loads((d / METRICS_JSON).read_text())
+    except (OSError, ValueError):
+        out["metrics"] = {}
+    return out
 
 
 def write_failure(out_dir: Path, error: BaseException, extra: dict | None = None) -> None:

@@ -26,7 +26,7 @@ import numpy as np
 
 from mcmr.errors import DataError
 from mcmr.io.atomic import atomic_write_text
-from mcmr.pipeline import METRICS_JSON, OUTPUT_NPZ, RUN_CONFIG, STATUS_JSON
+from mcmr.pipeline import RUN_CONFIG, read_outputs
 from mcmr.report.plots import (
     METHOD_STYLE,
     OTHER_COLOURS,
@@ -39,29 +39,8 @@ VIEW_TEMPLATE = ASSETS / "view.html"
 
 
 def _load_run(run_dir: Path) -> dict[str, Any]:
-    """A finished job's arrays and records; a missing or failed job is a DataError naming it."""
-    if not run_dir.is_dir():
-        raise DataError(f"{run_dir}: no such job directory")
-    status = run_dir / STATUS_JSON
-    if status.is_file():
-        try:
-            st = json.loads(status.read_text())
-        except ValueError:
-            st = {}
-        if st.get("status") == "failed":
-            raise DataError(
-                f"{run_dir}: the job failed ({st.get('error_type', 'error')}: "
-                f"{st.get('error', '?')}); nothing to show"
-            )
-    f = run_dir / OUTPUT_NPZ
-    if not f.is_file():
-        raise DataError(f"{run_dir}: not a finished job directory ({OUTPUT_NPZ} is missing)")
-    with np.load(f) as z:
-        d: dict[str, Any] = {k: z[k] for k in z.files}
-    try:
-        d["metrics"] = json.loads((run_dir / METRICS_JSON).read_text())
-    except (OSError, ValueError):
-        d["metrics"] = {}
+    """:func:`mcmr.pipeline.read_outputs` and the job's config (errors name the directory)."""
+    d = read_outputs(run_dir)
     d["config"] = _run_config(run_dir)
     return d
 

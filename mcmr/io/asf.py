@@ -53,7 +53,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from mcmr.errors import AsfAmcError, ConfigError
-from mcmr.limits import Limits, check_load, read_limited
+from mcmr.limits import Limits, check_load, read_limited_text
 
 DEFAULT_AMC_FPS: float = 120.0
 """Frame rate assumed for an AMC file (which stores none): CMU's capture rate."""
@@ -590,19 +590,6 @@ def parse_amc(
     )
 
 
-def _read_text(path: Path, limits: Limits) -> str:
-    try:
-        raw = read_limited(path, limits, AsfAmcError)
-    except FileNotFoundError:
-        raise AsfAmcError(str(path), None, "file not found") from None
-    except OSError as e:
-        raise AsfAmcError(str(path), None, f"cannot read: {e.strerror}") from None
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError:
-        return raw.decode("latin-1")
-
-
 def find_asf(amc_path: str | Path) -> Path:
     """The skeleton of ``SS_TT.amc``: ``SS.asf`` beside it, else the only ``.asf`` there."""
     amc = Path(amc_path)
@@ -625,7 +612,7 @@ def find_asf(amc_path: str | Path) -> Path:
 
 def read_asf(path: str | Path, limits: Limits | None = None) -> AsfSkeleton:
     p, limits = Path(path), limits or Limits()
-    return parse_asf(_read_text(p, limits), str(p), limits)
+    return parse_asf(read_limited_text(p, limits, AsfAmcError), str(p), limits)
 
 
 def read_asf_amc(
@@ -640,6 +627,6 @@ def read_asf_amc(
     bone and frame counts (default :class:`~mcmr.limits.Limits`).
     """
     amc, limits = Path(amc_path), limits or Limits()
-    text = _read_text(amc, limits)
+    text = read_limited_text(amc, limits, AsfAmcError)
     skel = read_asf(find_asf(amc) if asf_path is None else asf_path, limits)
     return parse_amc(text, skel, str(amc), DEFAULT_AMC_FPS if fps is None else fps, limits)

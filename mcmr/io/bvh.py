@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from mcmr.errors import BvhError
-from mcmr.limits import Limits, check_load, read_limited
+from mcmr.limits import Limits, check_load, read_limited_text
 
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -281,17 +281,7 @@ def read_bvh(path: str | Path, limits: Limits | None = None) -> BvhData:
     ``limits.max_file_mb`` is refused before it is read."""
     p = Path(path)
     limits = limits or Limits()
-    try:
-        raw = read_limited(p, limits, BvhError)
-    except FileNotFoundError:
-        raise BvhError(str(p), None, "file not found") from None
-    except OSError as e:
-        raise BvhError(str(p), None, f"cannot read: {e.strerror}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
-    return parse_bvh(text, str(p), limits)
+    return parse_bvh(read_limited_text(p, limits, BvhError), str(p), limits)
 
 
 def local_transforms(data: BvhData, unit: float = 1.0) -> tuple[Rotation, np.ndarray]:

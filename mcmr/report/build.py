@@ -63,16 +63,27 @@ def _a_at_2x(scales: str) -> bool:
     return v[0] == 2.0 and all(x == 1.0 for x in v[1:])
 
 
+def _headline(ok: pd.DataFrame) -> tuple[pd.Series, pd.Series]:
+    """Masks of the ok jobs at the default N (12, or no kNN) and at each sequence's shortest
+    clip: with A at 2.0x, the Figure-4 case."""
+    default_n = ok["n_neighbors"].isna() | (ok["n_neighbors"] == 12)
+    shortest = ok["n_frames"] == ok.groupby("sequence")["n_frames"].transform("min")
+    return default_n, shortest
+
+
+def _figure4_case(ok: pd.DataFrame) -> pd.DataFrame:
+    default_n, shortest = _headline(ok)
+    return ok[ok["scales"].map(_a_at_2x) & shortest & default_n]
+
+
 def write_figures(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
     """The figures the jobs allow (a figure needs its swept variable to take several values)."""
     made: list[Path] = []
     ok = df[df["status"] == "ok"]
     if ok.empty:
         return made
-    default_n = ok["n_neighbors"].isna() | (ok["n_neighbors"] == 12)
-    shortest = ok["n_frames"] == ok.groupby("sequence")["n_frames"].transform("min")
-    fig4 = ok[ok["scales"].map(_a_at_2x) & shortest & default_n]
-    for seq, g in fig4.groupby("sequence"):
+    default_n, shortest = _headline(ok)
+    for seq, g in _figure4_case(ok).groupby("sequence"):
         p = out / f"figure4_{seq}.png"
         if plots.figure4(g, _contact(seq), p, footer):
             made.append(p)
@@ -103,10 +114,7 @@ def write_views(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
     ok = df[df["status"] == "ok"]
     if ok.empty:
         return made
-    default_n = ok["n_neighbors"].isna() | (ok["n_neighbors"] == 12)
-    shortest = ok["n_frames"] == ok.groupby("sequence")["n_frames"].transform("min")
-    case = ok[ok["scales"].map(_a_at_2x) & shortest & default_n]
-    for seq, g in case.groupby("sequence"):
+    for seq, g in _figure4_case(ok).groupby("sequence"):
         dirs = []
         for m in plots.METHOD_ORDER:
             hit = g[g["method"] == m]
