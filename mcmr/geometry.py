@@ -13,11 +13,11 @@ def segment_closest(
     """Parameters (s, t) in [0, 1] of the closest points p0 + s (p1 - p0) and q0 + t (q1 - q0)
     of segments [p0, p1] and [q0, q1] (..., 3), and their distance (...)."""
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a = (d1 * d1).sum(-1)
-    e = (d2 * d2).sum(-1)
-    f = (d2 * r).sum(-1)
-    c = (d1 * r).sum(-1)
-    b = (d1 * d2).sum(-1)
+
+    def dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return np.einsum("...i,...i->...", u, v)
+
+    a, e, f, c, b = dot(d1, d1), dot(d2, d2), dot(d2, r), dot(d1, r), dot(d1, d2)
     denom = a * e - b * b
     s = np.where(denom > EPS, np.clip((b * f - c * e) / np.maximum(denom, EPS), 0, 1), 0.0)
     t = np.where(e > EPS, (b * s + f) / np.maximum(e, EPS), 0.0)
@@ -28,4 +28,5 @@ def segment_closest(
     s = np.where(t_hi, np.clip((b - c) / np.maximum(a, EPS), 0, 1), s)
     cp = p0 + s[..., None] * d1
     cq = q0 + t[..., None] * d2
-    return s, t, np.linalg.norm(cp - cq, axis=-1)
+    g = cp - cq
+    return s, t, np.sqrt(dot(g, g))

@@ -18,10 +18,11 @@ import numpy as np
 from mcmr.errors import ConfigError, FileFormatError
 
 # Peak memory of a full solve per frame and squared joint count (bytes), per linear solver:
-# about 1.3x the tracemalloc peaks (banded 546, schur 215 at 400 and 800 frames x 40 joints;
-# tests/test_limits.py) and above the RSS growth measured over a solve (banded 1.02 MB a frame
-# at 400 frames, schur 0.35 at 4000; 40 joints). reference (SuperLU) is counted as banded.
-BYTES_PER_FRAME_JOINT2 = {"banded": 720.0, "schur": 280.0, "reference": 720.0}
+# about 1.3x the tracemalloc peaks (banded 546 at 400 and 800 frames x 40 joints; schur, with
+# its two-frame preconditioner, 245 on DB-WS and 305 on mcmr's method; tests/test_limits.py)
+# and above the RSS growth measured over a solve (banded 1.02 MB a frame at 400 frames; 40
+# joints). reference (SuperLU) is counted as banded.
+BYTES_PER_FRAME_JOINT2 = {"banded": 720.0, "schur": 390.0, "reference": 720.0}
 # Memory of loading a motion per joint and frame (local transforms, quaternions, forward
 # kinematics; tracemalloc peak of motion_from_bvh: 168 B), bytes.
 LOAD_BYTES_PER_JOINT_FRAME = 200.0

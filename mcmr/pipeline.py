@@ -30,6 +30,7 @@ from mcmr.motion import Motion
 from mcmr.scene import Character, Scene, make_scene
 from mcmr.scenes import loop_with_reverse
 from mcmr.solve import RetargetResult, SolverConfig, retarget
+from mcmr.solve.settings import resolve_kind
 from mcmr.stiffness import stiffness_weights
 from mcmr.targets import target_lengths
 from mcmr.threads import fixed_blas_threads
@@ -145,22 +146,12 @@ def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
     return result, lengths
 
 
-def linear_solver_kind(run: RunConfig) -> str:
-    """The linear solver a job uses: ``solver.kind``, with 'auto' resolved as the optimiser
-    does (:func:`mcmr.solve.optimizer.linear_solver_kind`: banded when the method adds
-    contact, floor or collision rows)."""
-    if run.solver.kind != "auto":
-        return run.solver.kind
-    m = run.method
-    return "banded" if (m.contacts or m.floor or m.collisions) else "schur"
-
-
 def fit_solver_memory(run: RunConfig, scene: Scene) -> SolverConfig:
     """``run.solver``, or a windowed copy of it when the full solve's estimated memory exceeds
     ``limits.memory_gb`` and no window is set (logged as a warning;
     :func:`mcmr.limits.fit_window`)."""
     s = run.solver
-    kind = linear_solver_kind(run)
+    kind = resolve_kind(s.kind)
     jobs = (os.cpu_count() or 1) if s.n_jobs == -1 else s.n_jobs
     choice = fit_window(
         run.limits, scene.n_frames, scene.n_joints, s.window, s.window_overlap, kind, jobs
@@ -246,7 +237,9 @@ def job_metrics(
         "acceleration": run.solver.acceleration,
         "laplacian_target": run.solver.laplacian_target,
         "window": run.solver.window,
-        "memory_estimate_gb": solve_bytes(scene.n_frames, scene.n_joints, linear_solver_kind(run))
+        "memory_estimate_gb": solve_bytes(
+            scene.n_frames, scene.n_joints, resolve_kind(run.solver.kind)
+        )
         / 2**30,
         "memory_budget_gb": run.limits.memory_gb,
     }

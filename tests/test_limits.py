@@ -141,19 +141,24 @@ def test_fit_window():
         fit_window(lim, 4000, 2000, None, 20)
 
 
-@pytest.mark.parametrize("kind", ["banded", "schur"])
-def test_memory_model_bounds_the_measured_peak(data_dir, kind):
+@pytest.mark.parametrize(
+    "kind, method", [("banded", "db_ws"), ("schur", "db_ws"), ("schur", "mcmr")]
+)
+def test_memory_model_bounds_the_measured_peak(data_dir, kind, method):
     """The estimate that decides the windowed fallback must not be below what a solve really
     allocates, and not far above it (a window chosen from it would be needlessly small).
 
     Measured by tracemalloc (NumPy's allocations; deterministic, unlike the RSS on this machine,
     where the same solve's growth read 224 MB alone and 36 MB inside the full suite): 546
-    (banded) and 215 (schur) bytes per frame and joint² at 400 and 800 frames."""
+    (banded), 222 (schur) and 305 (schur with mcmr's contact, floor and collision rows) bytes
+    per frame and joint² at 400 and 800 frames; schur has one estimate for both."""
     import tracemalloc
 
     from mcmr.pipeline import solve
 
-    run = compose_run_config(f"data_dir={data_dir}", "sequence.loop_to=400", f"solver={kind}")
+    run = compose_run_config(
+        f"data_dir={data_dir}", "sequence.loop_to=400", f"solver={kind}", f"method={method}"
+    )
     scene = load_scene(run.sequence, run.skeleton, run.data_dir)
     tracemalloc.start()
     try:
@@ -163,7 +168,7 @@ def test_memory_model_bounds_the_measured_peak(data_dir, kind):
         tracemalloc.stop()
     n, m = scene.n_frames, scene.n_joints
     model = solve_bytes(n, m, kind) - BASE_BYTES
-    assert 0.6 * model <= peak <= model, (peak / 1e6, model / 1e6)
+    assert 0.55 * model <= peak <= model, (peak / 1e6, model / 1e6)
     assert BYTES_PER_FRAME_JOINT2[kind] * n * m**2 == pytest.approx(model)
 
 

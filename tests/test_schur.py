@@ -19,18 +19,21 @@ from mcmr.solvers.schur import SchurSolver
 from mcmr.stiffness import stiffness_weights
 from mcmr.targets import target_lengths
 
+GROUPS = {True: [[0, 1, 2]], False: [[0], [1], [2]], "xz": [[0, 2], [1]]}
+
 
 def _random_energy(n, m, rng, same_axes):
     """An SPD Q shaped like the energy: dense per-axis joint blocks per frame, diagonal
-    couplings to the frames one and two away, no cross-axis terms."""
+    couplings to the frames one and two away, no cross-axis terms. ``same_axes``: True (one
+    block for all axes), False (three) or 'xz' (x and z alike, y different)."""
     blocks = []
     for _ in range(n):
         blk = np.zeros((3 * m, 3 * m))
-        X = rng.normal(size=(m, m))
+        X = [rng.normal(size=(m, m)) for _ in range(3)]
+        pick = {True: [0, 0, 0], False: [0, 1, 2], "xz": [0, 1, 0]}[same_axes]
         for a in range(3):
-            if not same_axes:
-                X = rng.normal(size=(m, m))
-            blk[a::3, a::3] = X @ X.T + np.eye(m)
+            Xa = X[pick[a]]
+            blk[a::3, a::3] = Xa @ Xa.T + np.eye(m)
         blocks.append(blk)
     Q = sp.block_diag(blocks)
     for off in (1, 2):
@@ -39,8 +42,9 @@ def _random_energy(n, m, rng, same_axes):
     return Q.tocsc()
 
 
-@pytest.mark.parametrize("same_axes", [True, False])
-def test_schur_solves_the_kkt_system_with_extra_rows(same_axes):
+@pytest.mark.parametrize("precond", ["pairs", "frame"])
+@pytest.mark.parametrize("same_axes", [True, False, "xz"])
+def test_schur_solves_the_kkt_system_with_extra_rows(same_axes, precond):
     scene = two_sticks(7)
     n, m = scene.n_frames, scene.n_joints
     rng = np.random.default_rng(5)
@@ -54,10 +58,10 @@ def test_schur_solves_the_kkt_system_with_extra_rows(same_axes):
             a[rng.integers(0, 3 * m, size=3)] = rng.normal(size=3)
             rows.append((f, a, float(rng.normal())))
     extra = FrameRows.from_rows(n, m, rows)
-    s, ref = SchurSolver(), ReferenceSolver()
+    s, ref = SchurSolver(precond), ReferenceSolver()
     s.prepare(Q, n, m)
     ref.prepare(Q)
-    assert s.same_axes is same_axes and len(s.factors) == (1 if same_axes else 3)
+    assert s.groups == GROUPS[same_axes] and len(s.factors) == len(s.groups)
     for e in (None, extra):
         got, want = s.solve(c, lin, e), ref.solve(c, lin, e)
         np.testing.assert_allclose(got.x, want.x, atol=1e-9, rtol=0)
@@ -66,7 +70,7 @@ def test_schur_solves_the_kkt_system_with_extra_rows(same_axes):
     first = s.cg_iterations[-1]
     s.solve(c, lin, extra)  # warm start from the same problem's multipliers: nothing to do
     assert first > 5 and s.cg_iterations[-1] <= 1
-    loose = SchurSolver()
+    loose = SchurSolver(precond)
     loose.prepare(Q, n, m)
     approx = loose.solve(c, lin, extra, rtol=1e-3)
     He, he = extra.sparse()
@@ -117,12 +121,19 @@ def test_schur_on_real_data_within_a_micrometre(data_dir):
     banded = compose_run_config(*base, "solver=banded")
     fast = compose_run_config(*base, "solver=schur")
     assert fast.solver.inexact_rtol == 1e-5  # the schur config's own default
+    framewise = compose_run_config(*base, "solver=schur", "solver.preconditioner=frame")
     scene = load_scene(banded.sequence, banded.skeleton, banded.data_dir)
     a, _ = solve(banded, scene)
     b, _ = solve(fast, scene)
-    d = np.abs(a.positions - b.positions).max()
-    assert 1e-10 < d < 1e-6, d
-    assert b.stats["bone_err_max"] < 1e-6 and b.stats["kkt_residual"] < 1e-5
+    c, _ = solve(framewise, scene)
+    for out in (b, c):
+        d = np.abs(a.positions - out.positions).max()
+        assert 1e-10 < d < 1e-6, d
+        assert out.stats["bone_err_max"] < 1e-6 and out.stats["kkt_residual"] < 1e-5
+    # The exact two-frame windows need far fewer iterations than per-frame blocks (measured
+    # on 70 frames: see docs/performance.md); the direct solver reports none.
+    assert a.stats["linear_iterations"] == 0
+    assert 0 < b.stats["linear_iterations"] < 0.7 * c.stats["linear_iterations"]
 
 
 def test_schur_rejects_what_it_cannot_solve():
@@ -147,3 +158,70 @@ def test_schur_rejects_what_it_cannot_solve():
     lin = linearise_bones(scene.positions, scene.bones, scene.source_lengths)
     with pytest.raises(SolverError, match="frame are linearly dependent"):
         s.solve(np.zeros(N), lin, twice)
+
+
+def test_vertical_slide_changes_no_solution_and_makes_the_axes_alike(monkeypatch):
+    """The no-slide term's vertical rows target the change of the planted height the contact
+    rows hold at both frames: zero on the feasible set. Without them the answer is the same,
+    but y's block of Q differs from x's and z's (two factors instead of one)."""
+    from mcmr.solve import optimizer
+    from mcmr.solve.terms import SlideTerm
+    from mcmr.solvers import make_solver
+
+    scene = _sticks_pushed_together()
+    lengths = target_lengths(scene, [1.6, 1.0])
+    radius = np.full(len(scene.bones), 0.05)
+    made = []
+
+    def recording(kind, preconditioner="pairs"):
+        made.append(make_solver(kind, preconditioner))
+        return made[-1]
+
+    monkeypatch.setattr(optimizer, "make_solver", recording)
+
+    def run():
+        return retarget(
+            scene, lengths, MCMR, None, SolverConfig(kind="schur", max_iter=300), n_neighbors=4,
+            foot_contact=FOOT, capsule_radius=radius,
+        )  # fmt: skip
+
+    full = run()
+    init = SlideTerm.__init__
+
+    def horizontal_only(self, *args, **kw):
+        init(self, *args, **kw)
+        k = len(self._f)
+        self.quad.w[k : 2 * k] = 0.0  # rows of axis 1 (up) weigh nothing
+
+    monkeypatch.setattr(SlideTerm, "__init__", horizontal_only)
+    horizontal = run()
+    assert full.stats["planted_frames"] > 0
+    assert made[0].groups == [[0, 1, 2]] and made[1].groups == [[0, 2], [1]]
+    np.testing.assert_allclose(full.positions, horizontal.positions, atol=1e-8)
+
+
+def test_auto_is_schur_and_hands_over_to_banded_where_schur_cannot_solve(monkeypatch, caplog):
+    scene = _sticks_pushed_together()
+    lengths = target_lengths(scene, [1.6, 1.0])
+    radius = np.full(len(scene.bones), 0.05)
+
+    def run(kind):
+        return retarget(
+            scene, lengths, MCMR, None, SolverConfig(kind=kind, max_iter=300), n_neighbors=4,
+            foot_contact=FOOT, capsule_radius=radius,
+        )  # fmt: skip
+
+    auto = run("auto")
+    assert auto.stats["solver"] == "schur" and auto.stats["linear_iterations"] > 0
+
+    def no_convergence(self, *a, **kw):
+        raise SolverError("the schur solve did not converge (made to fail)")
+
+    monkeypatch.setattr(SchurSolver, "solve", no_convergence)
+    with pytest.raises(SolverError, match="made to fail"):
+        run("schur")
+    with caplog.at_level("WARNING", logger="mcmr"):
+        handed = run("auto")
+    assert handed.stats["solver"] == "banded" and handed.stats["linear_iterations"] == 0
+    assert "solving with the banded solver instead" in caplog.text
+    np.testing.assert_allclose(handed.positions, auto.positions, atol=1e-7)

@@ -1,7 +1,8 @@
-# The default: solver.kind=auto picks the linear solver per problem. The paper's problems (bone
-# rows only) go to `schur` (the energy factorised once, PCG on the constraints, intermediate
-# morph steps to 1e-5); problems with contact, floor or collision rows (method=mcmr) to the
-# exact `banded` solver, where PCG needs too many iterations (docs/performance.md).
+# The default: solver.kind=auto solves with `schur` (the energy factorised once, PCG on the
+# constraints with exact two-frame windows as preconditioner, intermediate morph steps to
+# 1e-5), the fastest on every method measured (docs/performance.md); the exact `banded` solver
+# takes over where schur cannot solve (an energy that does not pin every motion alone, or PCG
+# that does not converge), and the job's metrics name the solver used.
 defaults:
   - schur
   - _self_

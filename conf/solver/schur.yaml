@@ -7,3 +7,4 @@ defaults:
 
 kind: schur
 inexact_rtol: 1.0e-5      # intermediate steps to 1e-5; the final step follows the bone error
+preconditioner: pairs     # pairs (overlapping two-frame windows, exact blocks) | frame

@@ -141,6 +141,7 @@ def retarget(
     stats.update(
         mean_connections=meshes.mean_connections,
         solver=sol.solver,
+        linear_iterations=sol.linear_iterations,
         morph_steps=cfg.morph_steps,
         independent_groups=sol.groups,
         kkt_residual=sol.kkt,

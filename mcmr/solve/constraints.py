@@ -18,7 +18,7 @@ from mcmr.conventions import UP_AXIS
 from mcmr.energy import FrameRows
 from mcmr.geometry import segment_closest
 from mcmr.scene import Scene
-from mcmr.solve.terms import StepContext
+from mcmr.solve.terms import StepContext, planted_height
 
 RELEASE_EPS = 1e-9
 """A multiplier above this releases an inequality row (it pushes the solution into it)."""
@@ -120,8 +120,7 @@ class ContactConstraint(Constraint):
         self.A = _unit_rows(scene.n_joints, self.j, UP_AXIS)
 
     def targets(self, ctx: StepContext) -> np.ndarray:
-        h = self.floor + ctx.scale[self.char] * (self.src_h - self.floor)
-        return np.maximum(h, self.floor)
+        return planted_height(self.src_h, self.char, self.floor, ctx.scale)
 
     def rows(self, x, ctx):
         return RowBlock(self.f, self.A, self.targets(ctx))
@@ -181,32 +180,41 @@ class CollisionConstraint(Constraint):
         self._last = (np.zeros(0, np.int64), np.zeros(0, np.int64))
 
     def _geometry(self, x: np.ndarray, ctx: StepContext):
+        """Closest points of the bone pairs that can touch, and of the active ones.
+
+        Broad phase (exact): a pair whose axes' midpoints are farther apart than the two half
+        lengths plus the radii cannot overlap, since every point of an axis lies within half
+        its length of its midpoint. Returns the candidates' frame and pair indices (f, k),
+        their axes' end points (c, 3) each, s, t, distance d and radius sum rr (c,)."""
         b = self.bones
-        a0, a1 = x[:, b[self.ia, 0]], x[:, b[self.ia, 1]]
-        b0, b1 = x[:, b[self.ib, 0]], x[:, b[self.ib, 1]]
-        s, t, d = segment_closest(a0, a1, b0, b1)
-        rr = (
-            self.radius[self.ia] * ctx.scale[self.bc[self.ia]]
-            + self.radius[self.ib] * ctx.scale[self.bc[self.ib]]
-        )
-        return (a0, a1, b0, b1), s, t, d, rr
+        j0, j1 = x[:, b[:, 0]], x[:, b[:, 1]]  # (n, bones, 3)
+        mid, half = 0.5 * (j0 + j1), 0.5 * np.linalg.norm(j1 - j0, axis=-1)
+        r = self.radius * ctx.scale[self.bc]
+        reach = half[:, self.ia] + half[:, self.ib] + (r[self.ia] + r[self.ib])
+        g = mid[:, self.ia] - mid[:, self.ib]
+        near = np.einsum("...i,...i->...", g, g) < reach * reach
+        f, k = np.nonzero(near | self.active)
+        ia, ib = self.ia[k], self.ib[k]
+        ends = j0[f, ia], j1[f, ia], j0[f, ib], j1[f, ib]
+        s, t, d = segment_closest(*ends)
+        return f, k, ends, s, t, d, r[ia] + r[ib]
 
     def rows(self, x, ctx):
         if not len(self.ia):
             return RowBlock.empty(self.m)
-        (a0, a1, b0, b1), s, t, d, rr = self._geometry(x, ctx)
-        self.active |= d < rr
-        f, k = np.nonzero(self.active)
+        f, k, (a0, a1, b0, b1), s, t, d, rr = self._geometry(x, ctx)
+        self.active[f[d < rr], k[d < rr]] = True
+        on = self.active[f, k]
+        f, k, a0, a1, b0, b1, s, t, rr = (v[on] for v in (f, k, a0, a1, b0, b1, s, t, rr))
         self._last = (f, k)
         if not len(f):
             return RowBlock.empty(self.m)
-        s, t = s[f, k], t[f, k]
-        p = a0[f, k] + s[:, None] * (a1[f, k] - a0[f, k])
-        q = b0[f, k] + t[:, None] * (b1[f, k] - b0[f, k])
+        p = a0 + s[:, None] * (a1 - a0)
+        q = b0 + t[:, None] * (b1 - b0)
         nrm = p - q
         ln = np.linalg.norm(nrm, axis=-1, keepdims=True)
         # Coincident axes have no normal: push along the line between the two bones' midpoints.
-        mid = 0.5 * (a0[f, k] + a1[f, k] - b0[f, k] - b1[f, k])
+        mid = 0.5 * (a0 + a1 - b0 - b1)
         nrm = np.where(ln > 1e-9, nrm / np.maximum(ln, 1e-300), mid)
         nrm /= np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-300)
         A = np.zeros((len(f), 3 * self.m))
@@ -223,7 +231,7 @@ class CollisionConstraint(Constraint):
         # Pairs of adjacent bones whose closest points sit at their shared joint give (nearly)
         # the same row with different radii: keep, per frame, the most demanding of rows that
         # are parallel to within PARALLEL_COS (they share its multiplier).
-        rhs = rr[k]
+        rhs = rr
         keep, owner = _distinct_rows(f, A, rhs)
         self._inverse = owner
         return RowBlock(f[keep], A[keep], rhs[keep])
@@ -239,4 +247,4 @@ class CollisionConstraint(Constraint):
         if not len(self.ia):
             return 0.0
         *_, d, rr = self._geometry(x, ctx)
-        return float(max(0.0, (rr - d).max()))
+        return float(max(0.0, (rr - d).max(initial=0.0)))

@@ -10,6 +10,8 @@ the exact constraints below ``kkt_tol``).
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from mcmr.energy import linearise_bones, relative_bone_error
@@ -17,10 +19,12 @@ from mcmr.errors import SolverError
 from mcmr.solve.constraints import stack_rows
 from mcmr.solve.problem import Problem
 from mcmr.solve.result import Solution
-from mcmr.solve.settings import DIVERGENCE_ERR, SolverConfig
+from mcmr.solve.settings import DIVERGENCE_ERR, SolverConfig, resolve_kind
 from mcmr.solve.terms import StepContext
 from mcmr.solvers import make_solver
 from mcmr.solvers.frames import row_space_bases
+
+log = logging.getLogger("mcmr")
 
 VIOLATION_TOL = 1e-4
 """Contact, floor and collision constraints must hold to this (metres) at the final step."""
@@ -59,10 +63,24 @@ def _backtrack(x, xn, err, prev, bones, lengths, min_step: float = 1.0 / 16):
 
 
 def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
-    """Run the morph steps on one connected problem."""
+    """Run the morph steps on one connected problem. With ``solver.kind=auto`` the schur
+    solver runs, and the exact banded one takes over if schur cannot (an energy that does not
+    pin every motion alone, or conjugate gradients that do not converge); the result names
+    the solver that produced it."""
+    kind = resolve_kind(cfg.kind)
+    try:
+        return _morph(problem, cfg, kind)
+    except SolverError as e:
+        if cfg.kind != "auto":
+            raise
+        log.warning("solver.kind=auto: %s; solving with the banded solver instead", e)
+        return _morph(problem, cfg, "banded")
+
+
+def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
     sc = problem.scene
     n, m = sc.n_frames, sc.n_joints
-    linear = make_solver(linear_solver_kind(cfg.kind, problem))
+    linear = make_solver(kind, cfg.preconditioner)
     linear.prepare(problem.Q, n, m)
     x = sc.positions.copy()
     iters, err, rows = 0, float("inf"), 0
@@ -95,20 +113,13 @@ def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
                 viol = _violation(problem, x, ctx)
                 kkt = kkt_residual(problem, x, c, ctx) if viol < VIOLATION_TOL else None
                 if kkt is not None and kkt < cfg.kkt_tol:
-                    return _done(x, iters, err, kkt, viol, step_errors, rows, linear.name)
+                    return _done(x, iters, err, kkt, viol, step_errors, rows, linear)
         step_errors[s - 1] = err
     viol = _violation(problem, x, ctx)
     kkt = kkt_residual(problem, x, c, ctx)
-    return Solution(x, iters, err, kkt, viol, step_errors, rows, linear.name)
-
-
-def linear_solver_kind(kind: str, problem: Problem) -> str:
-    """``kind``, with 'auto' resolved: 'schur' for the paper's problems (bone rows only; 2.9x
-    faster than banded on DB-WS), 'banded' when the method adds contact, floor or collision
-    rows (near-dependent rows make the Schur system ill-conditioned: docs/performance.md)."""
-    if kind != "auto":
-        return kind
-    return "banded" if problem.constraints else "schur"
+    return Solution(
+        x, iters, err, kkt, viol, step_errors, rows, linear.name, 1, _linear_iterations(linear)
+    )
 
 
 def _inner_rtol(cfg: SolverConfig, last: bool, prev_err: float) -> float | None:
@@ -124,10 +135,16 @@ def _inner_rtol(cfg: SolverConfig, last: bool, prev_err: float) -> float | None:
     return max(1e-12, min(cfg.inexact_rtol, 1e-3 * prev_err))
 
 
-def _done(x, iters, err, kkt, viol, step_errors, rows, name) -> Solution:
+def _done(x, iters, err, kkt, viol, step_errors, rows, linear) -> Solution:
     """The converged final step (its error is the last step's)."""
     step_errors[-1] = err
-    return Solution(x, iters, err, kkt, viol, step_errors, rows, name)
+    return Solution(
+        x, iters, err, kkt, viol, step_errors, rows, linear.name, 1, _linear_iterations(linear)
+    )
+
+
+def _linear_iterations(linear) -> int:
+    return int(sum(getattr(linear, "cg_iterations", ())))
 
 
 def _violation(problem: Problem, x: np.ndarray, ctx: StepContext) -> float:

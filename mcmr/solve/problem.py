@@ -141,7 +141,9 @@ def build_problem(
     if planted is not None and planted.any():
         joints = np.flatnonzero(planted.any(axis=0))
         if method.slide_weight > 0:
-            terms.append(SlideTerm(scene, joints, planted[:, joints], method.slide_weight))
+            terms.append(
+                SlideTerm(scene, joints, planted[:, joints], method.slide_weight, floor_height)
+            )
         constraints.append(ContactConstraint(scene, planted, floor_height))
     if _interaction_on(method, extras) and method.interaction_weight > 0:
         terms.append(InteractionTerm(scene, extras.contact_pairs, method.interaction_weight))

@@ -38,6 +38,8 @@ class Solution:
         active_rows: contact, floor and collision rows active at the end.
         solver: name of the linear solver.
         groups: independent problems solved (1 for one group).
+        linear_iterations: conjugate-gradient iterations of an iterative linear solver
+            (``schur``), summed over the linearisations (0 for the direct solvers).
     """
 
     x: np.ndarray
@@ -49,6 +51,7 @@ class Solution:
     active_rows: int
     solver: str
     groups: int = 1
+    linear_iterations: int = 0
 
     @staticmethod
     def combine(parts: list[Solution], x: np.ndarray) -> Solution:
@@ -63,4 +66,5 @@ class Solution:
             sum(p.active_rows for p in parts),
             parts[0].solver,
             sum(p.groups for p in parts),
+            sum(p.linear_iterations for p in parts),
         )

@@ -16,6 +16,14 @@ DIVERGENCE_ERR = 10.0
 
 
 SOLVER_KINDS = ("auto", "banded", "reference", "schur")
+PRECONDITIONERS = ("pairs", "frame")
+
+
+def resolve_kind(kind: str) -> str:
+    """The linear solver ``solver.kind`` names; 'auto' is 'schur' (the fastest on every
+    method measured, docs/performance.md), with the banded solver taking over where schur
+    cannot solve (:func:`mcmr.solve.optimizer.solve_problem`)."""
+    return "schur" if kind == "auto" else kind
 
 
 @dataclass
@@ -25,7 +33,7 @@ class SolverConfig:
     Attributes:
         kind: linear solver: 'banded' (exact, linear in frames), 'schur' (energy factorised
             once, constraints by PCG), 'reference' (full KKT), or 'auto' (the config
-            default: schur for bone rows only, banded with contact/floor/collision rows).
+            default: schur, with banded taking over where schur cannot solve).
         morph_steps: k, equal steps from source to target bone lengths.
         w_acc: acceleration weight (paper: 0.2), on per-frame differences in metres by default.
         acceleration: 'absolute' (penalise output acceleration) or 'relative' (penalise deviation
@@ -49,6 +57,9 @@ class SolverConfig:
             stop in the intermediate morph steps (None: every solve exact); in the final step
             its tolerance follows the bone error (three orders below it, at least 1e-12), and
             the final tests (bone error, KKT residual) are computed exactly.
+        preconditioner: of the ``schur`` solver's conjugate gradients: 'pairs' (additive
+            Schwarz over overlapping two-frame windows, exact blocks; default) or 'frame'
+            (per-frame blocks with Q's own frame block; cheaper to build, more iterations).
     """
 
     kind: str = "banded"
@@ -68,6 +79,7 @@ class SolverConfig:
     window_overlap: int = 20
     n_jobs: int = 1
     inexact_rtol: float | None = None
+    preconditioner: str = "pairs"
 
     def __post_init__(self) -> None:
         checks = [
@@ -94,6 +106,11 @@ class SolverConfig:
             ("kkt_tol", np.isfinite(self.kkt_tol) and self.kkt_tol > 0, "a number > 0"),
             ("max_iter", self.max_iter >= 1, "an integer >= 1"),
             ("iters_per_step", self.iters_per_step >= 1, "an integer >= 1"),
+            (
+                "preconditioner",
+                self.preconditioner in PRECONDITIONERS,
+                f"one of {PRECONDITIONERS}",
+            ),
             ("window", self.window is None or self.window >= 3, "null or an integer >= 3"),
             ("window_overlap", self.window_overlap >= 1, "an integer >= 1"),
             ("n_jobs", self.n_jobs >= 1 or self.n_jobs == -1, "an integer >= 1 (or -1: all)"),

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mcmr.conventions import GROUND_AXES
+from mcmr.conventions import UP_AXIS
 from mcmr.energy import (
     QuadraticTerm,
     flat_index,
@@ -158,30 +158,53 @@ class PinTerm(Term):
         return ctx.roots.ravel()
 
 
+def planted_height(src_h: np.ndarray, char: np.ndarray, floor: float, scale: np.ndarray):
+    """Height of planted foot joints at a morph step (metres): the source's height ``src_h``,
+    scaled about the floor with each joint's character ``char`` (``scale[char]``), never
+    below the floor."""
+    return np.maximum(floor + scale[char] * (src_h - floor), floor)
+
+
 class SlideTerm(Term):
-    """Planted feet do not slide: horizontal frame-to-frame motion of a foot joint within a
-    stance (consecutive planted frames), target 0. Couples frames one apart, joint by joint and
-    axis by axis (diagonal blocks), as the banded solver needs."""
+    """Planted feet do not slide: frame-to-frame motion of a foot joint within a stance
+    (consecutive planted frames). Horizontal target 0; vertical target the change of the
+    planted height the contact constraint holds at both frames, so the vertical part is zero
+    on the feasible set and changes no solution. It is there so that every axis block of Q is
+    the same (the schur solver then factors one matrix for the three axes: docs/performance.md).
+    Couples frames one apart, joint by joint and axis by axis (diagonal blocks), as the banded
+    solver needs."""
 
     name = "slide"
 
-    def __init__(self, scene: Scene, joints: np.ndarray, planted: np.ndarray, w: float) -> None:
-        n, m = scene.n_frames, scene.n_joints
+    def __init__(
+        self, scene: Scene, joints: np.ndarray, planted: np.ndarray, w: float, floor: float
+    ) -> None:
+        m = scene.n_joints
         both = planted[:-1] & planted[1:]  # (n-1, J): frames i and i+1 of one stance
         f, j = np.nonzero(both)
+        k = np.arange(len(f))
         rows, cols, vals = [], [], []
-        r = 0
-        for a in GROUND_AXES:
-            k = np.arange(len(f))
-            rows += [r + k, r + k]
+        for a in range(3):
+            rows += [a * len(f) + k] * 2
             cols += [flat_index(f + 1, joints[j], a, m), flat_index(f, joints[j], a, m)]
             vals += [np.ones(len(f)), -np.ones(len(f))]
-            r += len(f)
         A = sp.csr_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-            shape=(r, 3 * m * n),
+            shape=(3 * len(f), 3 * m * scene.n_frames),
         )
-        self.quad = QuadraticTerm("slide", A, np.full(r, w), np.zeros(r))
+        self.quad = QuadraticTerm("slide", A, np.full(3 * len(f), w), np.zeros(3 * len(f)))
+        self._f, self._j, self._floor = f, j, floor
+        self._src_h = scene.positions[:, joints, UP_AXIS]  # (n, J)
+        self._char = scene.character[joints]
+
+    def target(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
+        h = planted_height(self._src_h, self._char, self._floor, ctx.scale)
+        t = np.zeros(self.quad.A.shape[0])
+        n_pairs = len(self._f)
+        t[UP_AXIS * n_pairs : (UP_AXIS + 1) * n_pairs] = (
+            h[self._f + 1, self._j] - h[self._f, self._j]
+        )
+        return t
 
 
 class InteractionTerm(Term):

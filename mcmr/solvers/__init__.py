@@ -15,14 +15,16 @@ SOLVERS: dict[str, type[KKTSolver]] = {
 }
 
 
-def make_solver(kind: str) -> KKTSolver:
-    """A fresh solver of the given kind ('reference', ...)."""
+def make_solver(kind: str, preconditioner: str = "pairs") -> KKTSolver:
+    """A fresh solver of the given kind ('reference', ...); ``preconditioner`` is the schur
+    solver's (:mod:`mcmr.solvers.preconditioners`)."""
     try:
-        return SOLVERS[kind]()
+        cls = SOLVERS[kind]
     except KeyError:
         raise ConfigError(
             f"solver.kind must be one of {sorted(SOLVERS) + ['auto']}, got {kind!r}"
         ) from None
+    return cls(preconditioner) if kind == "schur" else cls()
 
 
 __all__ = ["KKTSolver", "make_solver", "SOLVERS"]

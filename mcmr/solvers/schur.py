@@ -3,17 +3,19 @@
 The Hessian Q is the same for every morph step and linearisation; only the constraint rows C
 (bones, then each frame's extra rows) and the right-hand sides change. So Q is factorised once,
 in :meth:`SchurSolver.prepare` (banded Cholesky of its per-axis blocks: Q has no cross-axis
-terms, and with isotropic stiffness the three are identical and one factor serves all three),
+terms; identical axis blocks share one factor: all three with isotropic stiffness),
 and each solve runs preconditioned conjugate gradients on the multipliers:
 
     (C Q^-1 C^T) lam = C Q^-1 c - h,    x = Q^-1 (c - C^T lam).
 
-Preconditioner: per frame, ``P_i = C_i Q_ii^-1 C_i^T`` with Q_ii frame i's own (3m x 3m) block
-(its inverse computed once), factorised by a batched Cholesky. ``lam`` is warm-started from the
-previous call's multipliers of the same rows. Rows padded to a common per-frame count are
-fixed at zero. Iterations stop at the relative residual ``rtol`` of the Schur system (exact
-solves use :data:`EXACT_RTOL`), so x meets the constraints to that accuracy and is stationary
-by construction.
+Preconditioner (:mod:`mcmr.solvers.preconditioners`, ``solver.preconditioner``): by default
+additive Schwarz over overlapping two-frame windows with the exact blocks of the Schur system;
+it is rebuilt every :data:`REBUILD_EVERY` calls (a preconditioner a few linearisations old costs
+hardly any extra iterations: docs/performance.md), and in between only for the frames whose rows
+in use changed. ``lam`` is warm-started from the previous call's multipliers of the same rows.
+Rows padded to a common per-frame count are fixed at zero. Iterations stop at the relative
+residual ``rtol`` of the Schur system (exact solves use :data:`EXACT_RTOL`), so x meets the
+constraints to that accuracy and is stationary by construction.
 """
 
 from __future__ import annotations
@@ -25,17 +27,23 @@ import scipy.sparse as sp
 from mcmr.energy import BoneLinearisation, FrameRows
 from mcmr.errors import SolverError
 from mcmr.solvers.base import KKTSolution
+from mcmr.solvers.preconditioners import PRECONDITIONERS, RowSet
 
 MAX_FRAME_OFFSET = 2
 EXACT_RTOL = 1e-12
 """Relative residual of the Schur system at which a solve counts as exact."""
 MAX_CG_ITER = 2000
+REBUILD_EVERY = 5
+"""Calls between preconditioner rebuilds while the rows in use stay the same."""
 
 
 class SchurSolver:
     name = "schur"
 
-    def __init__(self) -> None:
+    def __init__(self, preconditioner: str = "pairs") -> None:
+        if preconditioner not in PRECONDITIONERS:
+            raise ValueError(f"unknown preconditioner {preconditioner!r}")
+        self.precond = PRECONDITIONERS[preconditioner]()
         self.Q: sp.csr_matrix | None = None
         self.lam_prev: np.ndarray | None = None
         self.cg_iterations: list[int] = []
@@ -55,58 +63,47 @@ class SchurSolver:
             )
         # Per-axis matrices over (frame, joint): unknown 3 (i m + j) + a -> i m + j.
         axes = [Q[a::3, a::3].tocsr() for a in range(3)]
-        same = all((axes[0] != axes[a]).nnz == 0 for a in (1, 2))
+        # Identical axis blocks share one factor (isotropic energy: all three; a horizontal
+        # no-slide term: x and z). group[a] is axis a's factor.
+        self.groups: list[list[int]] = []
+        for a in range(3):
+            for g in self.groups:
+                if (axes[g[0]] != axes[a]).nnz == 0:
+                    g.append(a)
+                    break
+            else:
+                self.groups.append([a])
+        self.group = [next(i for i, g in enumerate(self.groups) if a in g) for a in range(3)]
         u = MAX_FRAME_OFFSET * m  # upper bandwidth over (frame, joint): same joint 2 frames on
         self.factors = []
-        for a in range(1 if same else 3):
+        for g in self.groups:
             try:
                 self.factors.append(
-                    sla.cholesky_banded(_upper_band(axes[a], u), lower=False, check_finite=False)
+                    sla.cholesky_banded(_upper_band(axes[g[0]], u), lower=False, check_finite=False)
                 )
             except np.linalg.LinAlgError:
                 raise SolverError(
                     "the energy Hessian is not positive definite (the schur solver needs every "
                     "motion pinned by the energy alone): use solver.kind=banded"
                 ) from None
-        self.same_axes = same
-        # Each frame's own per-axis (m x m) block, inverted: the preconditioner's Q_ii^-1.
-        blocks = np.zeros((3, n, m, m))
-        for a in range(3):
-            c = axes[a].tocoo()  # canonical: no duplicate entries
-            fr = c.row // m
-            own = fr == c.col // m
-            blocks[a, fr[own], c.row[own] % m, c.col[own] % m] = c.data[own]
-        self.block_inv = np.linalg.inv(blocks)  # (3, n, m, m)
+        self.precond.prepare(axes, self.factors, self.group, n, m)
         self.Q, self.n, self.m, self.s = Q, n, m, s
         self.lam_prev = None
         self.cg_iterations = []
-        self._G: np.ndarray | None = None
-        self._G_bones: np.ndarray | None = None
-
-    def _bone_blocks(self, bones: np.ndarray) -> np.ndarray:
-        """(3, n, B, B): per axis and frame, (e_c - e_p)^T Q_ii^-1 (e_c' - e_p') for the bone
-        pairs (c, p), (c', p'); the bones are the same at every call of a run."""
-        if self._G is None or not np.array_equal(self._G_bones, bones):
-            ch, pa = bones[:, 0], bones[:, 1]
-            K = self.block_inv
-            Kc = K[..., ch] - K[..., pa]  # (3, n, m, B): Q_ii^-1 (e_c - e_p)
-            self._G = Kc[:, :, ch] - Kc[:, :, pa]
-            self._G_bones = bones.copy()
-        return self._G
+        self.builds = self.partial_builds = 0  # preconditioner builds this run
+        self._prec_live: np.ndarray | None = None
+        self._prec_age = 0
 
     def _qinv(self, v: np.ndarray) -> np.ndarray:
         """Q^-1 v for v (n, 3m) (frame, joint-major then axis)."""
         n, m = self.n, self.m
         V = v.reshape(n * m, 3)
-        if self.same_axes:
+        if len(self.groups) == 1:
             X = sla.cho_solve_banded((self.factors[0], False), V, check_finite=False)
         else:
-            X = np.column_stack(
-                [
-                    sla.cho_solve_banded((f, False), V[:, a], check_finite=False)
-                    for a, f in enumerate(self.factors)
-                ]
-            )
+            X = np.empty_like(V)
+            for g, f in zip(self.groups, self.factors, strict=True):
+                X[:, g] = sla.cho_solve_banded((f, False), V[:, g], check_finite=False)
         return X.reshape(n, 3 * m)
 
     # ---------------------------------------------------------------- per linearisation
@@ -145,41 +142,7 @@ class SchurSolver:
         def op(lam: np.ndarray) -> np.ndarray:  # (n, R) -> C Q^-1 C^T lam (dead rows are 0)
             return (Cs @ self._qinv(CsT @ lam.ravel()).ravel()).reshape(n, R)
 
-        # Preconditioner P_i = C_i Q_ii^-1 C_i^T (dead rows: identity). Bone rows from the
-        # bone-pair blocks of Q_ii^-1 (fixed per run, gathered once) and the directions.
-        G = self._bone_blocks(bones)  # (3, n, B, B)
-        P = np.zeros((n, R, R))
-        for a in range(3):
-            P[:, :B, :B] += u[:, :, None, a] * u[:, None, :, a] * G[a]
-        if E:
-            ch, pa = bones[:, 0], bones[:, 1]
-            for a in range(3):
-                K = self.block_inv[a]  # (n, m, m)
-                CbK = u[:, :, a, None] * (K[:, ch] - K[:, pa])  # (n, B, m): bone rows x K
-                Xa = extra.A[:, :, a::3]  # (n, E, m)
-                P[:, :B, B:] += CbK @ np.swapaxes(Xa, 1, 2)
-                P[:, B:, B:] += Xa @ K @ np.swapaxes(Xa, 1, 2)
-            P[:, B:, :B] = np.swapaxes(P[:, :B, B:], 1, 2)
-            P = np.where(live[:, :, None] & live[:, None, :], P, 0.0)
-            f, r = np.nonzero(~live)
-            P[f, r, r] = 1.0
-        # P is SPD unless a frame's rows are (nearly) dependent: a Cholesky pivot that keeps
-        # less than 1e-10 of its diagonal says so (round-off alone keeps ~1e-16 of it).
-        try:
-            L = np.linalg.cholesky(P)
-            ok = (np.diagonal(L, axis1=1, axis2=2) ** 2 / np.diagonal(P, axis1=1, axis2=2)).min()
-        except np.linalg.LinAlgError:
-            ok = 0.0
-        if not ok > 1e-10:
-            raise SolverError(
-                "the constraint rows of a frame are linearly dependent (schur preconditioner "
-                "singular)"
-            )
-        Pinv = np.linalg.inv(P)  # applied ~30-100 times: one product beats two solves
-
-        def prec(r: np.ndarray) -> np.ndarray:
-            return np.matmul(Pinv, r[..., None])[..., 0]
-
+        prec = self._preconditioner(RowSet(u, bones, extra.A if E else None, live))
         qc = self._qinv(c.reshape(n, s))
         b = np.where(live, (Cs @ qc.ravel()).reshape(n, R) - h, 0.0)
         lam = np.zeros((n, R))
@@ -197,6 +160,28 @@ class SchurSolver:
         self.lam_prev = lam
         x = qc - self._qinv(CsT @ lam.ravel())
         return KKTSolution(x.ravel(), lam[:, :B].ravel(), lam[:, B:])
+
+    def _preconditioner(self, rows: RowSet):
+        """The preconditioner of these rows. Rebuilt in full every REBUILD_EVERY calls or when
+        the row count changes; otherwise only the frames whose rows in use changed (contact,
+        floor and collision rows come and go a few frames at a time) are rebuilt."""
+        live = rows.live
+        full = (
+            self._prec_live is None
+            or self._prec_live.shape != live.shape
+            or self._prec_age >= REBUILD_EVERY
+        )
+        if full:
+            self._prec, self._prec_age = self.precond.build(rows), 0
+            self.builds += 1
+        else:
+            changed = np.flatnonzero((self._prec_live != live).any(axis=1))
+            if len(changed):
+                self._prec = self.precond.build(rows, changed)
+                self.partial_builds += 1
+        self._prec_live = live.copy()
+        self._prec_age += 1
+        return self._prec
 
 
 def _pcg(op, prec, b: np.ndarray, x: np.ndarray, rtol: float):

@@ -1,0 +1,164 @@
+"""The schur solver's pieces: selected inversion of the banded factor, the exact two-frame
+blocks of the Schur system, partial rebuilds, the SPD inverse, and the collision broad phase."""
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.sparse as sp
+from helpers import two_sticks
+from test_motion_quality import _sticks_pushed_together
+from test_schur import _random_energy
+
+from mcmr.energy import FrameRows, linearise_bones
+from mcmr.errors import SolverError
+from mcmr.geometry import segment_closest
+from mcmr.solve.constraints import CollisionConstraint
+from mcmr.solve.terms import StepContext
+from mcmr.solvers.preconditioners import PairPreconditioner, RowSet, spd_inverse
+from mcmr.solvers.schur import SchurSolver, _upper_band
+from mcmr.solvers.selected_inverse import block_band_inverse, upper_band_blocks
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 9])
+def test_block_band_inverse_equals_the_dense_inverse_within_the_band(n):
+    m = 4
+    N = n * m
+    rng = np.random.default_rng(n)
+    i, j = np.indices((N, N))
+    A = np.where(np.abs(i - j) <= 2 * m, rng.uniform(-1, 1, (N, N)), 0.0)
+    Q = A + A.T + 2 * (4 * m + 1) * np.eye(N)  # the full band, SPD by diagonal dominance
+    ab = sla.cholesky_banded(_upper_band(sp.csr_matrix(Q), 2 * m))
+    U = upper_band_blocks(ab, n, m, 2)
+    dense_U = np.linalg.cholesky(Q).T
+    Zd = np.linalg.inv(Q)
+    Z = block_band_inverse(ab, n, m, 2)
+    for k in range(n):
+        for d in range(3):
+            if k + d < n:
+                blk = np.s_[k * m : (k + 1) * m, (k + d) * m : (k + d + 1) * m]
+                np.testing.assert_allclose(U[k, d], dense_U[blk], atol=1e-12)
+                np.testing.assert_allclose(Z[k, d], Zd[blk], atol=1e-12 * np.abs(Zd).max())
+            else:
+                assert not Z[k, d].any()
+
+
+def _rows_and_dense_schur(same_axes, seed=3, n=6):
+    """A solver prepared on a random energy, a RowSet with bone rows and 0-3 extra rows per
+    frame (so padded rows too), and the dense Schur matrix C Q^-1 C^T built independently."""
+    scene = two_sticks(n)
+    m = scene.n_joints
+    rng = np.random.default_rng(seed)
+    Q = _random_energy(n, m, rng, same_axes)
+    s = SchurSolver("pairs")
+    s.prepare(Q, n, m)
+    lin = linearise_bones(scene.positions, scene.bones, scene.source_lengths)
+    rows = []
+    for f in range(n):
+        for _ in range((f * 7) % 4):
+            a = np.zeros(3 * m)
+            a[rng.integers(0, 3 * m, size=4)] = rng.normal(size=4)
+            rows.append((f, a, 0.0))
+    extra = FrameRows.from_rows(n, m, rows)
+    B, E = lin.u.shape[1], extra.A.shape[1]
+    R = B + E
+    live = np.arange(R)[None, :] < (B + extra.count)[:, None]
+    C = np.zeros((n, R, n, 3 * m))
+    for f in range(n):
+        for b, (ch, pa) in enumerate(scene.bones):
+            C[f, b, f, 3 * ch : 3 * ch + 3] = lin.u[f, b]
+            C[f, b, f, 3 * pa : 3 * pa + 3] = -lin.u[f, b]
+        C[f, B:, f] = extra.A[f]
+    C = C.reshape(n * R, n * 3 * m)
+    S = C @ np.linalg.inv(Q.toarray()) @ C.T
+    return s, RowSet(lin.u, scene.bones, extra.A, live), S.reshape(n, R, n, R), live
+
+
+@pytest.mark.parametrize("same_axes", [True, False, "xz"])
+def test_pair_blocks_are_the_exact_blocks_of_the_schur_system(same_axes):
+    s, rows, S, live = _rows_and_dense_schur(same_axes)
+    n = live.shape[0]
+    D, O = s.precond.blocks(rows, slice(None), slice(0, n - 1), slice(1, n))
+    for k in range(n):
+        on = live[k]
+        np.testing.assert_allclose(D[k][np.ix_(on, on)], S[k, :, k][np.ix_(on, on)], atol=1e-10)
+        np.testing.assert_array_equal(D[k][~on][:, ~on], np.eye((~on).sum()))  # unused rows
+        if k + 1 < n:
+            np.testing.assert_allclose(O[k], S[k, :, k + 1], atol=1e-10)
+
+
+def test_pairs_is_the_exact_inverse_when_one_window_covers_the_clip():
+    s, rows, S, live = _rows_and_dense_schur(True, n=2)
+    R = live.shape[1]
+    Sl = S.reshape(2 * R, 2 * R).copy()
+    dead = ~live.ravel()
+    Sl[dead] = 0.0
+    Sl[:, dead] = 0.0
+    Sl[dead, dead] = 1.0
+    r = np.where(live, np.random.default_rng(0).normal(size=live.shape), 0.0)
+    z = s.precond.build(rows)(r)
+    np.testing.assert_allclose(z.ravel(), np.linalg.solve(Sl, r.ravel()), rtol=1e-9, atol=1e-12)
+
+
+def test_a_partial_rebuild_equals_a_full_one_for_the_frames_that_changed():
+    s, rows, _, live = _rows_and_dense_schur(False, n=8)
+    changed = np.array([2, 5])
+    u2 = rows.u.copy()
+    u2[changed] = np.roll(u2[changed], 1, axis=2)  # other directions in frames 2 and 5
+    live2 = live.copy()
+    live2[changed, -1] = ~live2[changed, -1]
+    X2 = rows.X.copy()
+    X2[changed, -1] = np.where(live2[changed, -1, None], 0.3, 0.0)
+    rows2 = RowSet(u2, rows.bones, X2, live2)
+    s.precond.build(rows)
+    partial = s.precond.build(rows2, changed)
+    fresh = PairPreconditioner()
+    fresh.prepare(None, s.factors, s.group, live.shape[0], s.m)
+    full = fresh.build(rows2)
+    r = np.where(live2, np.random.default_rng(1).normal(size=live2.shape), 0.0)
+    np.testing.assert_allclose(partial(r), full(r), rtol=1e-12, atol=1e-12)
+    assert np.abs(full(r) - s.precond.build(rows)(r)).max() > 1e-3  # the change mattered
+
+
+def test_spd_inverse_is_exact_and_symmetric_and_names_dependent_rows():
+    rng = np.random.default_rng(2)
+    A = rng.normal(size=(5, 7, 7))
+    P = A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(7)
+    inv = spd_inverse(P)
+    np.testing.assert_allclose(inv @ P, np.broadcast_to(np.eye(7), P.shape), atol=1e-9)
+    assert (inv == np.swapaxes(inv, 1, 2)).all()
+    P[3, :, 6] = P[3, :, 5]  # rows 5 and 6 of matrix 3 the same: singular
+    P[3, 6, :] = P[3, 5, :]
+    with pytest.raises(SolverError, match="linearly dependent"):
+        spd_inverse(P)
+
+
+def test_collision_broad_phase_finds_every_overlap_brute_force_does():
+    """Over many placements of A against B (tip to tip, side by side, apart), the candidates
+    the broad phase keeps hold every pair brute force finds overlapping, with its distance."""
+    scene = _sticks_pushed_together()
+    radius = np.full(len(scene.bones), 0.05)
+    n = scene.n_frames
+    ctx = StepContext(1, 1, scene.source_lengths, np.ones(2), np.zeros((n, 2, 3)), np.ones(2))
+    b = scene.bones
+    a_joints = scene.character == 0
+    skipped = overlaps = 0
+    for dx in np.linspace(-0.5, 0.5, 11):
+        for dy in np.linspace(-1.0, 1.0, 11):
+            con = CollisionConstraint(scene, radius)
+            x = scene.positions.copy()
+            x[:, a_joints, 0] += dx
+            x[:, a_joints, 1] += dy
+            ia, ib = b[con.ia], b[con.ib]
+            _, _, d_all = segment_closest(
+                x[:, ia[:, 0]], x[:, ia[:, 1]], x[:, ib[:, 0]], x[:, ib[:, 1]]
+            )
+            want = d_all < 0.1
+            f, k, _, _, _, d, rr = con._geometry(x, ctx)
+            got = np.zeros_like(want)
+            got[f[d < rr], k[d < rr]] = True
+            np.testing.assert_array_equal(got, want)
+            np.testing.assert_allclose(d, d_all[f, k], atol=1e-15)
+            assert con.violation(x, ctx) == pytest.approx(max(0.0, (0.1 - d_all).max()), abs=1e-15)
+            skipped += want.size - len(f)
+            overlaps += want.sum()
+    assert skipped > 0 and overlaps > 0  # the broad phase skipped pairs, and some overlapped
