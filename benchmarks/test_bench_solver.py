@@ -296,3 +296,40 @@ def test_bench_linear_solvers_one_run(benchmark, conf_dir, data_dir, real_scenes
         **{f"{k}_iterations": out[k].stats["iterations"] for k in out},
     )
     assert result.stats["converged"] and result.stats["bone_err_max"] <= 1e-6
+
+
+@pytest.mark.slow
+def test_bench_long_clip_one_run(benchmark, conf_dir, data_dir, real_scenes):
+    """4000 frames without windows against 250 frames, DB-WS at 2.0x with the default solver
+    (high_five looped with its reverse), in one run: per-frame time of each, their ratio (issue
+    14: at most 1.5), the 4000-frame solve's tracemalloc peak (under 2 GB) and the
+    conjugate-gradient iterations per linearisation of each."""
+    import time
+
+    run = compose_run(conf_dir, data_dir, "method=db_ws", "target.scales=[2.0,1.0]")
+    out = {}
+
+    def once():
+        for n in (250, 4000):
+            scene = loop_with_reverse(real_scenes["high_five"], n)
+            t0 = time.perf_counter()
+            result, _, peak = _solve_measured(run, scene)
+            out[n] = ((time.perf_counter() - t0) / n, peak, result)
+        return out[4000][2]
+
+    result = benchmark.pedantic(once, rounds=1, iterations=1)
+    ratio = out[4000][0] / out[250][0]
+    benchmark.extra_info.update(
+        s_per_frame_250=out[250][0],
+        s_per_frame_4000=out[4000][0],
+        ratio_4000_over_250=ratio,
+        peak_mb_4000=out[4000][1],
+        solver=result.stats["solver"],
+        **{
+            f"cg_per_linearisation_{n}": r.stats["linear_iterations"] / r.stats["iterations"]
+            for n, (_, _, r) in out.items()
+        },
+    )
+    assert result.stats["converged"] and result.stats["bone_err_max"] <= 1e-6
+    if benchmark.enabled:  # the targets only where timing is the point (--benchmark-enable)
+        assert out[4000][1] < 2048 and ratio <= 1.5, (out[4000][1], ratio)
