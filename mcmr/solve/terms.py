@@ -103,21 +103,29 @@ class LaplacianTerm(Term):
             fr = np.concatenate([np.full(len(e), i) for i, e in enumerate(meshes.edges)])
             e = np.concatenate(meshes.edges)
             w = np.concatenate([laplacian_weights(V[i], ed) for i, ed in enumerate(meshes.edges)])
-            self._fr, self._j, self._k, self._w = fr, e[:, 0], e[:, 1], w
-            self._row = fr * m + e[:, 0]
-            self._cj, self._ck = scene.character[e[:, 0]], scene.character[e[:, 1]]
-            self._size = n * m
+            # One weighted edge-difference operator per (character, character) class of edges:
+            # a step's target is their sum, each times its class's factor.
+            row, j, k = fr * m + e[:, 0], fr * m + e[:, 0], fr * m + e[:, 1]
+            cj, ck = scene.character[e[:, 0]], scene.character[e[:, 1]]
+            self._classes = []
+            for a, b in sorted(set(zip(cj.tolist(), ck.tolist(), strict=True))):
+                on = (cj == a) & (ck == b)
+                D = sp.csr_matrix(
+                    (np.r_[w[on], -w[on]], (np.r_[row[on], row[on]], np.r_[j[on], k[on]])),
+                    shape=(n * m, n * m),
+                )
+                self._classes.append((a, b, D))
 
-    def _edge_factors(self, factor: np.ndarray) -> np.ndarray:
-        cross = 1.0 if self.cross == "one" else 0.5 * (factor[self._cj] + factor[self._ck])
-        return np.where(self._cj == self._ck, factor[self._cj], cross)
+    def _class_factor(self, a: int, b: int, factor: np.ndarray) -> float:
+        if a == b:
+            return float(factor[a])
+        return 1.0 if self.cross == "one" else 0.5 * float(factor[a] + factor[b])
 
     def scaled_target(self, X: np.ndarray, factor: np.ndarray) -> np.ndarray:
         """Laplacian coordinates of positions X (n, m, 3) with edges scaled by ``factor`` (C,)."""
-        f = self._w * self._edge_factors(factor)
-        d = f[:, None] * (X[self._fr, self._j] - X[self._fr, self._k])
-        out = np.stack([np.bincount(self._row, d[:, a], self._size) for a in range(3)], 1)
-        return out.ravel()
+        X2 = X.reshape(-1, 3)
+        out = sum(self._class_factor(a, b, factor) * (D @ X2) for a, b, D in self._classes)
+        return np.asarray(out).ravel()
 
     def target(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
         if self.mode == "scaled":

@@ -33,6 +33,7 @@ MAX_FRAME_OFFSET = 2
 EXACT_RTOL = 1e-12
 """Relative residual of the Schur system at which a solve counts as exact."""
 MAX_CG_ITER = 2000
+_pbtrs = sla.get_lapack_funcs("pbtrs", dtype=np.float64)
 REBUILD_EVERY = 5
 """Calls between preconditioner rebuilds while the rows in use stay the same."""
 
@@ -93,17 +94,19 @@ class SchurSolver:
         self.builds = self.partial_builds = 0  # preconditioner builds this run
         self._prec_live: np.ndarray | None = None
         self._prec_age = 0
+        self._rows_padded = 0
 
     def _qinv(self, v: np.ndarray) -> np.ndarray:
-        """Q^-1 v for v (n, 3m) (frame, joint-major then axis)."""
+        """Q^-1 v for v (n, 3m) (frame, joint-major then axis); LAPACK pbtrs called directly
+        (scipy's cho_solve_banded adds 0.1 ms of checks a call, 8% of the solve here)."""
         n, m = self.n, self.m
         V = v.reshape(n * m, 3)
         if len(self.groups) == 1:
-            X = sla.cho_solve_banded((self.factors[0], False), V, check_finite=False)
+            X, _ = _pbtrs(self.factors[0], V)
         else:
             X = np.empty_like(V)
             for g, f in zip(self.groups, self.factors, strict=True):
-                X[:, g] = sla.cho_solve_banded((f, False), V[:, g], check_finite=False)
+                X[:, g] = _pbtrs(f, V[:, g])[0]
         return X.reshape(n, 3 * m)
 
     # ---------------------------------------------------------------- per linearisation
@@ -121,12 +124,18 @@ class SchurSolver:
         bones, u = lin.bones, lin.u  # u: (n, B, 3)
         B = u.shape[1]
         h = np.broadcast_to(lin.lengths, (n, B))
-        E = 0 if extra is None else extra.A.shape[1]
+        E0 = 0 if extra is None else extra.A.shape[1]
+        # Never fewer extra-row slots than at the last call, so that rows coming and going do
+        # not change the shapes back and forth (each change forces a full rebuild).
+        E = max(E0, self._rows_padded if E0 else 0)
+        self._rows_padded = E
         R = B + E
         # All rows as one sparse (n R, 3 m n) matrix, row f R + r: bone rows have 6 entries.
         Hc = lin.H.tocoo()
         rows, cols, vals = [(Hc.row // B) * R + Hc.row % B], [Hc.col], [Hc.data]
         if E:
+            pad = ((0, 0), (0, E - E0))
+            extra = FrameRows(np.pad(extra.A, pad + ((0, 0),)), np.pad(extra.r, pad), extra.count)
             h = np.concatenate([h, extra.r], axis=1)
             live = np.arange(R)[None, :] < (B + extra.count)[:, None]
             f, e, col = np.nonzero(extra.A)
@@ -159,7 +168,7 @@ class SchurSolver:
             )
         self.lam_prev = lam
         x = qc - self._qinv(CsT @ lam.ravel())
-        return KKTSolution(x.ravel(), lam[:, :B].ravel(), lam[:, B:])
+        return KKTSolution(x.ravel(), lam[:, :B].ravel(), lam[:, B : B + E0])
 
     def _preconditioner(self, rows: RowSet):
         """The preconditioner of these rows. Rebuilt in full every REBUILD_EVERY calls or when
