@@ -51,18 +51,15 @@ def block_band_inverse(ab: np.ndarray, n: int, m: int, p: int = 2) -> np.ndarray
     Z = np.zeros((n, p + 1, m, m))
     for k in range(n - 1, -1, -1):
         t = min(p, n - 1 - k)
-        if t:
-            # Zs: the (t m x t m) block of Z over block rows/columns k+1..k+t (known).
-            Zs = np.empty((t * m, t * m))
-            for a in range(t):
-                for b in range(a, t):
-                    Zs[a * m : (a + 1) * m, b * m : (b + 1) * m] = Z[k + 1 + a, b - a]
-                    Zs[b * m : (b + 1) * m, a * m : (a + 1) * m] = Z[k + 1 + a, b - a].T
-            W = np.concatenate(list(U[k, 1 : t + 1]), axis=1)  # (m, t m): U[k, k+1..k+t]
-            row = -Uinv[k] @ (W @ Zs)  # Z[k, k+1..k+t]
-            Z[k, 1 : t + 1] = row.reshape(m, t, m).transpose(1, 0, 2)
-            zkk = Uinv[k] @ (Uinv[k].T - W @ row.T)
-        else:
-            zkk = Uinv[k] @ Uinv[k].T
+        # Z[k, k+d] for d = t..1 from the known blocks of rows/columns k+1..k+t, then Z[k, k].
+        for d in range(t, 0, -1):
+            acc = np.zeros((m, m))
+            for e in range(1, t + 1):  # sum_e U[k, k+e] Z[k+e, k+d]
+                acc += U[k, e] @ (Z[k + e, d - e] if d >= e else Z[k + d, e - d].T)
+            Z[k, d] = -Uinv[k] @ acc
+        acc = Uinv[k].T.copy()
+        for e in range(1, t + 1):
+            acc -= U[k, e] @ Z[k, e].T
+        zkk = Uinv[k] @ acc
         Z[k, 0] = 0.5 * (zkk + zkk.T)
     return Z
