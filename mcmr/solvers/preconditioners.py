@@ -1,7 +1,9 @@
 """Preconditioners of the Schur system S = C Q^-1 C^T (multipliers, frame-major rows).
 
 Both see the rows of one linearisation as a :class:`RowSet` and return ``apply(r) -> z`` for r
-of shape (n, R). ``prepare`` runs once per retargeting run with Q's per-axis banded factors.
+of shape (n, R). ``prepare`` runs once per retargeting run with Q's banded factors (one per group
+of identical axis blocks; ``group[a]`` is axis a's); ``build(rows, frames)`` rebuilds only what
+involves ``frames`` (whose rows in use changed) and keeps the rest.
 
 - ``frame``: per frame, C_i Q_ii^-1 C_i^T with Q_ii frame i's own block of Q (block Jacobi with
   a local approximation of Q^-1). Cheap to build; blind to the coupling of frames through Q.
@@ -139,8 +141,8 @@ class PairPreconditioner:
     With Z = Q^-1, S's block of frames (i, j) is sum_a C_i,a Z_a[i, j] C_j,a^T. The bone rows
     are u-scaled differences of joints, so their part is (u_a u_a^T) * (G Z_a[i, j] G^T), G the
     fixed (bone x joint) difference operator: the bracket is built once per run, only the
-    directions change per linearisation. Each window's inverse uses the 2 x 2 block formula
-    (the frame blocks' inverses are shared by the two windows containing the frame).
+    directions change per linearisation. Each window's inverse is kept as the 2 x 2 block
+    formula's pieces: its first frame's block inverse, D^-1 O and the inverse Schur complement.
     """
 
     name = "pairs"
@@ -148,7 +150,7 @@ class PairPreconditioner:
     def prepare(self, axes: list, factors: list, group: list[int], n: int, m: int) -> None:
         del axes
         self.group = group
-        # Z[a][:, d]: blocks (k, k + d) of the axis' Q^-1, d = 0, 1 (d = 2 only recurs).
+        # Z[g][:, d]: blocks (k, k + d) of Q^-1 for axis group g, d = 0, 1 (2 only recurs).
         self.Z = [block_band_inverse(f, n, m, 2)[:, :2].copy() for f in factors]
         self.n, self.m = n, m
         self._bones: np.ndarray | None = None
@@ -157,7 +159,7 @@ class PairPreconditioner:
         self._ZG: list | None = None
 
     def _bone_parts(self, bones: np.ndarray, extra: bool):
-        """Per distinct axis: M = G Z G^T (n, 2, B, B) and, for extra rows, GZ = G Z
+        """Per axis group: M = G Z G^T (n, 2, B, B) and, for extra rows, GZ = G Z
         (n, 2, B, m) and ZG = Z[:, 1] G^T (n, m, B); fixed per run, computed when first
         needed."""
         if self._M is None or not np.array_equal(self._bones, bones):
