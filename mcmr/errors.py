@@ -41,6 +41,11 @@ class SolverError(McmrError):
     """The linear system is singular or the iteration diverged."""
 
 
+class LinearSolveError(SolverError):
+    """A linear solver cannot solve a linearisation (singular rows, an energy it cannot
+    factorise, an iteration that does not converge); another solver may."""
+
+
 class ConvergenceError(SolverError):
     """The outer iteration did not reach the bone-length tolerance; carries the diagnostics."""
 

@@ -19,10 +19,16 @@ from mcmr.errors import ConfigError, FileFormatError
 
 # Peak memory of a full solve per frame and squared joint count (bytes), per linear solver:
 # about 1.3x the tracemalloc peaks (banded 546 at 400 and 800 frames x 40 joints; schur, with
-# its two-frame preconditioner, 245 on DB-WS and 305 on mcmr's method; tests/test_limits.py)
-# and above the RSS growth measured over a solve (banded 1.02 MB a frame at 400 frames; 40
-# joints). reference (SuperLU) is counted as banded.
-BYTES_PER_FRAME_JOINT2 = {"banded": 720.0, "schur": 390.0, "reference": 720.0}
+# its two-frame preconditioner, 222 on DB-WS and 305 on mcmr's method, and 438 with per-axis
+# stiffness, which needs a factor per axis; tests/test_limits.py) and above the RSS growth
+# measured over a solve (banded 1.02 MB a frame at 400 frames; 40 joints). reference (SuperLU)
+# is counted as banded.
+BYTES_PER_FRAME_JOINT2 = {
+    "banded": 720.0,
+    "schur": 390.0,
+    "schur_per_axis": 570.0,
+    "reference": 720.0,
+}
 # Memory of loading a motion per joint and frame (local transforms, quaternions, forward
 # kinematics; tracemalloc peak of motion_from_bvh: 168 B), bytes.
 LOAD_BYTES_PER_JOINT_FRAME = 200.0
@@ -106,7 +112,7 @@ def read_limited_text(path: Path, limits: Limits, error: type[FileFormatError]) 
 
 def solve_bytes(n_frames: int, n_joints: int, kind: str = "banded") -> float:
     """Estimated peak memory of a full (unwindowed) solve of ``n_frames`` x ``n_joints`` with
-    the linear solver ``kind``, bytes.
+    the linear solver ``kind`` ('schur_per_axis': schur with per-axis stiffness), bytes.
 
     Both solvers' storage grows with frames x (joints per frame)^2 (null-space blocks, per-frame
     inverses and QR bases); this counts all joints of the scene as one problem, an upper bound

@@ -141,24 +141,36 @@ def test_fit_window():
         fit_window(lim, 4000, 2000, None, 20)
 
 
+PER_AXIS = ("stiffness.weights.loose=[3.0,1.0,2.0]", "stiffness.weights.stiff=[10.0,5.0,8.0]")
+
+
 @pytest.mark.parametrize(
-    "kind, method", [("banded", "db_ws"), ("schur", "db_ws"), ("schur", "mcmr")]
+    "kind, method, extra",
+    [
+        ("banded", "db_ws", ()),
+        ("schur", "db_ws", ()),
+        ("schur", "mcmr", ()),
+        ("schur", "mcmr", PER_AXIS),
+    ],
 )
-def test_memory_model_bounds_the_measured_peak(data_dir, kind, method):
+def test_memory_model_bounds_the_measured_peak(data_dir, kind, method, extra):
     """The estimate that decides the windowed fallback must not be below what a solve really
     allocates, and not far above it (a window chosen from it would be needlessly small).
 
     Measured by tracemalloc (NumPy's allocations; deterministic, unlike the RSS on this machine,
     where the same solve's growth read 224 MB alone and 36 MB inside the full suite): 546
     (banded), 222 (schur) and 305 (schur with mcmr's contact, floor and collision rows) bytes
-    per frame and joint² at 400 and 800 frames; schur has one estimate for both."""
+    per frame and joint² at 400 and 800 frames, one estimate for both; 438 with per-axis
+    stiffness (a factor per axis), estimated apart."""
     import tracemalloc
 
-    from mcmr.pipeline import solve
+    from mcmr.pipeline import memory_kind, solve
 
     run = compose_run_config(
-        f"data_dir={data_dir}", "sequence.loop_to=400", f"solver={kind}", f"method={method}"
-    )
+        f"data_dir={data_dir}", "sequence.loop_to=400", f"solver={kind}", f"method={method}",
+        *extra,
+    )  # fmt: skip
+    assert memory_kind(run) == (kind + "_per_axis" if extra else kind)
     scene = load_scene(run.sequence, run.skeleton, run.data_dir)
     tracemalloc.start()
     try:
@@ -167,9 +179,9 @@ def test_memory_model_bounds_the_measured_peak(data_dir, kind, method):
     finally:
         tracemalloc.stop()
     n, m = scene.n_frames, scene.n_joints
-    model = solve_bytes(n, m, kind) - BASE_BYTES
+    model = solve_bytes(n, m, memory_kind(run)) - BASE_BYTES
     assert 0.55 * model <= peak <= model, (peak / 1e6, model / 1e6)
-    assert BYTES_PER_FRAME_JOINT2[kind] * n * m**2 == pytest.approx(model)
+    assert BYTES_PER_FRAME_JOINT2[memory_kind(run)] * n * m**2 == pytest.approx(model)
 
 
 def test_job_switches_to_windows_over_the_memory_budget(data_dir, tmp_path, caplog):

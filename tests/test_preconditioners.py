@@ -1,6 +1,8 @@
 """The schur solver's pieces: selected inversion of the banded factor, the exact two-frame
 blocks of the Schur system, partial rebuilds, the SPD inverse, and the collision broad phase."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -99,9 +101,12 @@ def test_pairs_is_the_exact_inverse_when_one_window_covers_the_clip():
     np.testing.assert_allclose(z.ravel(), np.linalg.solve(Sl, r.ravel()), rtol=1e-9, atol=1e-12)
 
 
-def test_a_partial_rebuild_equals_a_full_one_for_the_frames_that_changed():
-    s, rows, _, live = _rows_and_dense_schur(False, n=8)
-    changed = np.array([2, 5])
+@pytest.mark.parametrize(
+    "n, changed", [(8, [2, 5]), (8, [0, 1]), (8, [7]), (8, [0, 6, 7]), (2, [1]), (2, [0, 1])]
+)
+def test_a_partial_rebuild_equals_a_full_one_for_the_frames_that_changed(n, changed):
+    s, rows, _, live = _rows_and_dense_schur(False, n=n)
+    changed = np.array(changed)
     u2 = rows.u.copy()
     u2[changed] = np.roll(u2[changed], 1, axis=2)  # other directions in frames 2 and 5
     live2 = live.copy()
@@ -126,9 +131,19 @@ def test_spd_inverse_is_exact_and_symmetric_and_names_dependent_rows():
     inv = spd_inverse(P)
     np.testing.assert_allclose(inv @ P, np.broadcast_to(np.eye(7), P.shape), atol=1e-9)
     assert (inv == np.swapaxes(inv, 1, 2)).all()
-    P[3, :, 6] = P[3, :, 5]  # rows 5 and 6 of matrix 3 the same: singular
+    near = P.copy()  # rows 5 and 6 of matrix 3 nearly the same: pivot keeps ~1e-12
+    near[3, :, 6] = near[3, :, 5] * (1 + 1e-6)
+    near[3, 6, :] = near[3, 5, :] * (1 + 1e-6)
+    near[3, 6, 6] = near[3, 5, 5] * (1 + 1e-6) ** 2 + 1e-12 * near[3, 5, 5]
+    np.linalg.cholesky(near[3])  # still positive definite...
+    with pytest.raises(SolverError, match="linearly dependent"):  # ...but below the 1e-10 test
+        spd_inverse(near)
+    P[3, :, 6] = P[3, :, 5]  # exactly the same: singular
     P[3, 6, :] = P[3, 5, :]
     with pytest.raises(SolverError, match="linearly dependent"):
+        spd_inverse(P)
+    P[1, 2, 2] = np.nan
+    with pytest.raises(SolverError, match="non-finite"):
         spd_inverse(P)
 
 
@@ -162,3 +177,50 @@ def test_collision_broad_phase_finds_every_overlap_brute_force_does():
             skipped += want.size - len(f)
             overlaps += want.sum()
     assert skipped > 0 and overlaps > 0  # the broad phase skipped pairs, and some overlapped
+
+
+def test_vertical_slide_rows_vanish_wherever_the_contact_rows_hold():
+    """The no-slide term's vertical target is the change of the height the contact rows hold,
+    per planted pair of frames (heights varying within the stance, some source heights below
+    the floor and clamped to it, characters at different scales): at any positions meeting
+    the contact rows, the vertical residual is zero."""
+    from mcmr.solve.constraints import ContactConstraint
+    from mcmr.solve.terms import SlideTerm
+
+    scene = two_sticks(10)
+    n, m = scene.n_frames, scene.n_joints
+    rng = np.random.default_rng(4)
+    pos = scene.positions.copy()
+    pos[..., 1] = rng.uniform(-0.02, 0.03, size=(n, m))  # near the floor (0), some below
+    scene = dataclasses.replace(scene, positions=pos)
+    planted = rng.random((n, m)) < 0.6
+    joints = np.flatnonzero(planted.any(axis=0))
+    slide = SlideTerm(scene, joints, planted[:, joints], 1000.0, 0.0)
+    contact = ContactConstraint(scene, planted, 0.0)
+    ctx = StepContext(
+        3, 5, scene.source_lengths, np.array([1.6, 0.8]), np.zeros((n, 2, 3)), np.ones(2)
+    )
+    x = rng.normal(size=(n, m, 3))
+    x[contact.f, contact.j, 1] = contact.targets(ctx)  # the contact rows hold
+    A, t = slide.quad.A, slide.target(ctx, x)
+    k = len(slide._f)
+    resid = A @ x.ravel() - t
+    assert k > 10 and (contact.targets(ctx) == 0.0).any()  # pairs, and clamped heights
+    np.testing.assert_allclose(resid[k : 2 * k], 0.0, atol=1e-15)
+    assert np.abs(t[k : 2 * k]).max() > 1e-3  # the heights do change within stances
+    np.testing.assert_array_equal(t[:k], 0.0)
+    np.testing.assert_array_equal(t[2 * k :], 0.0)
+
+
+def test_collision_rows_stay_for_active_pairs_the_broad_phase_would_skip():
+    scene = _sticks_pushed_together()
+    radius = np.full(len(scene.bones), 0.05)
+    n = scene.n_frames
+    ctx = StepContext(1, 1, scene.source_lengths, np.ones(2), np.zeros((n, 2, 3)), np.ones(2))
+    con = CollisionConstraint(scene, radius)
+    x = scene.positions.copy()
+    x[:, scene.character == 0, 0] -= 3.0  # far apart: nothing near
+    assert len(con._geometry(x, ctx)[0]) == 0
+    con.active[2, 5] = True  # still active from an earlier iterate
+    block = con.rows(x, ctx)
+    assert list(block.frames) == [2] and block.A.shape[0] == 1

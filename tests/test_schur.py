@@ -200,28 +200,60 @@ def test_vertical_slide_changes_no_solution_and_makes_the_axes_alike(monkeypatch
     np.testing.assert_allclose(full.positions, horizontal.positions, atol=1e-8)
 
 
-def test_auto_is_schur_and_hands_over_to_banded_where_schur_cannot_solve(monkeypatch, caplog):
+@pytest.mark.parametrize("fail_at", [1, 8])
+def test_auto_hands_over_to_banded_from_the_start_where_schur_cannot_solve(
+    monkeypatch, caplog, fail_at
+):
+    """auto runs schur; when a linearisation fails (at the first call, or at the eighth, once
+    the floor and collision active sets have moved), banded solves the problem again from its
+    initial state: the same answer as banded alone."""
+    from mcmr.errors import LinearSolveError
+
     scene = _sticks_pushed_together()
     lengths = target_lengths(scene, [1.6, 1.0])
     radius = np.full(len(scene.bones), 0.05)
 
-    def run(kind):
+    def run(kind, **kw):
         return retarget(
-            scene, lengths, MCMR, None, SolverConfig(kind=kind, max_iter=300), n_neighbors=4,
-            foot_contact=FOOT, capsule_radius=radius,
+            scene, lengths, MCMR, None, SolverConfig(kind=kind, max_iter=300, **kw),
+            n_neighbors=4, foot_contact=FOOT, capsule_radius=radius,
         )  # fmt: skip
 
     auto = run("auto")
+    banded = run("banded")
     assert auto.stats["solver"] == "schur" and auto.stats["linear_iterations"] > 0
+    solve, calls = SchurSolver.solve, []
 
-    def no_convergence(self, *a, **kw):
-        raise SolverError("the schur solve did not converge (made to fail)")
+    def failing(self, *a, **kw):
+        calls.append(1)
+        if len(calls) == fail_at:
+            raise LinearSolveError("the schur solve did not converge (made to fail)")
+        return solve(self, *a, **kw)
 
-    monkeypatch.setattr(SchurSolver, "solve", no_convergence)
-    with pytest.raises(SolverError, match="made to fail"):
+    monkeypatch.setattr(SchurSolver, "solve", failing)
+    with pytest.raises(LinearSolveError, match="made to fail"):
         run("schur")
+    calls.clear()
     with caplog.at_level("WARNING", logger="mcmr"):
         handed = run("auto")
     assert handed.stats["solver"] == "banded" and handed.stats["linear_iterations"] == 0
     assert "solving with the banded solver instead" in caplog.text
-    np.testing.assert_allclose(handed.positions, auto.positions, atol=1e-7)
+    np.testing.assert_allclose(handed.positions, banded.positions, atol=1e-12)
+    calls.clear()
+    with pytest.raises(LinearSolveError, match="would need more memory than limits.memory_gb"):
+        run("auto", fallback=False)
+
+
+def test_schur_finds_dependent_rows_that_appear_without_changing_the_row_count():
+    """The preconditioner is rebuilt for frames whose rows changed, not only their count, so
+    rows that become dependent at a later call are named, not left to a stalled PCG."""
+    scene = two_sticks(6)
+    n, m = scene.n_frames, scene.n_joints
+    s = SchurSolver()
+    s.prepare(_random_energy(n, m, np.random.default_rng(1), True), n, m)
+    lin = linearise_bones(scene.positions, scene.bones, scene.source_lengths)
+    a, b = np.zeros(3 * m), np.zeros(3 * m)
+    a[4], b[7] = 1.0, 1.0
+    s.solve(np.zeros(3 * m * n), lin, FrameRows.from_rows(n, m, [(2, a, 0.1), (2, b, 0.1)]))
+    with pytest.raises(SolverError, match="frame are linearly dependent"):
+        s.solve(np.zeros(3 * m * n), lin, FrameRows.from_rows(n, m, [(2, a, 0.1), (2, a, 0.2)]))

@@ -16,3 +16,4 @@ window: null            # frames per temporal window for long sequences (null: f
 window_overlap: 20      # frames shared by consecutive windows (cross-faded)
 n_jobs: 1               # parallel window solves (joblib); 1 = sequential
 inexact_rtol: null      # intermediate morph steps solved to this residual by iterative solvers (schur)
+fallback: true          # kind=auto: banded may take over where schur cannot solve (memory permitting)

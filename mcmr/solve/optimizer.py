@@ -10,12 +10,14 @@ the exact constraints below ``kkt_tol``).
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import logging
 
 import numpy as np
 
 from mcmr.energy import linearise_bones, relative_bone_error
-from mcmr.errors import SolverError
+from mcmr.errors import LinearSolveError, SolverError
 from mcmr.solve.constraints import stack_rows
 from mcmr.solve.problem import Problem
 from mcmr.solve.result import Solution
@@ -64,17 +66,24 @@ def _backtrack(x, xn, err, prev, bones, lengths, min_step: float = 1.0 / 16):
 
 def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
     """Run the morph steps on one connected problem. With ``solver.kind=auto`` the schur
-    solver runs, and the exact banded one takes over if schur cannot (an energy that does not
-    pin every motion alone, or conjugate gradients that do not converge); the result names
-    the solver that produced it."""
+    solver runs, and where it cannot solve a linearisation (an energy that does not pin every
+    motion alone, dependent rows, conjugate gradients that do not converge) the exact banded
+    solver starts the problem again from its initial state (constraints' active sets
+    included), if ``cfg.fallback`` allows it; the result names the solver that produced it."""
     kind = resolve_kind(cfg.kind)
+    if cfg.kind != "auto":
+        return _morph(problem, cfg, kind)
+    fresh = copy.deepcopy(problem.constraints)  # the active sets before the first attempt
     try:
         return _morph(problem, cfg, kind)
-    except SolverError as e:
-        if cfg.kind != "auto":
-            raise
+    except LinearSolveError as e:
+        if not cfg.fallback:
+            raise LinearSolveError(
+                f"{e}; the banded solver could take over but would need more memory than "
+                "limits.memory_gb (set solver.window, or raise limits.memory_gb)"
+            ) from None
         log.warning("solver.kind=auto: %s; solving with the banded solver instead", e)
-        return _morph(problem, cfg, "banded")
+        return _morph(dataclasses.replace(problem, constraints=fresh), cfg, "banded")
 
 
 def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:

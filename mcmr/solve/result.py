@@ -36,7 +36,7 @@ class Solution:
         violation: largest violation of the contact, floor and collision constraints (m).
         step_errors: (k,) largest relative bone error after each morph step.
         active_rows: contact, floor and collision rows active at the end.
-        solver: name of the linear solver.
+        solver: name of the linear solver ('banded+schur' when parts used different ones).
         groups: independent problems solved (1 for one group).
         linear_iterations: conjugate-gradient iterations of an iterative linear solver
             (``schur``), summed over the linearisations (0 for the direct solvers).
@@ -64,7 +64,7 @@ class Solution:
             max(p.violation for p in parts),
             np.max([p.step_errors for p in parts], axis=0),
             sum(p.active_rows for p in parts),
-            parts[0].solver,
+            "+".join(sorted({p.solver for p in parts})),  # e.g. 'banded+schur' after a fallback
             sum(p.groups for p in parts),
             sum(p.linear_iterations for p in parts),
         )

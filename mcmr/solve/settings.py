@@ -57,6 +57,9 @@ class SolverConfig:
             stop in the intermediate morph steps (None: every solve exact); in the final step
             its tolerance follows the bone error (three orders below it, at least 1e-12), and
             the final tests (bone error, KKT residual) are computed exactly.
+        fallback: with ``kind='auto'``, whether the banded solver may take over a problem
+            schur cannot solve (the pipeline turns it off when banded's memory estimate exceeds
+            ``limits.memory_gb``).
         preconditioner: of the ``schur`` solver's conjugate gradients: 'pairs' (additive
             Schwarz over overlapping two-frame windows, exact blocks; default) or 'frame'
             (per-frame blocks with Q's own frame block; cheaper to build, more iterations).
@@ -80,6 +83,7 @@ class SolverConfig:
     n_jobs: int = 1
     inexact_rtol: float | None = None
     preconditioner: str = "pairs"
+    fallback: bool = True
 
     def __post_init__(self) -> None:
         checks = [

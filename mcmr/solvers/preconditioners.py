@@ -3,7 +3,7 @@
 Both see the rows of one linearisation as a :class:`RowSet` and return ``apply(r) -> z`` for r
 of shape (n, R). ``prepare`` runs once per retargeting run with Q's banded factors (one per group
 of identical axis blocks; ``group[a]`` is axis a's); ``build(rows, frames)`` rebuilds only what
-involves ``frames`` (whose rows in use changed) and keeps the rest.
+involves ``frames`` (whose extra rows changed) and keeps the rest.
 
 - ``frame``: per frame, C_i Q_ii^-1 C_i^T with Q_ii frame i's own block of Q (block Jacobi with
   a local approximation of Q^-1). Cheap to build; blind to the coupling of frames through Q.
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import get_lapack_funcs
 
-from mcmr.errors import SolverError
+from mcmr.errors import LinearSolveError
 from mcmr.solvers.selected_inverse import block_band_inverse
 
 potrf, trtri = get_lapack_funcs(("potrf", "trtri"), dtype=np.float64)
@@ -54,9 +54,11 @@ class RowSet:
 def spd_inverse(P: np.ndarray) -> np.ndarray:
     """Inverses of SPD matrices (b, k, k): per matrix LAPACK potrf (P = U^T U) and trtri, then
     U^-1 U^-T in one batched product (exactly symmetric; 2.5x faster here than NumPy's batched
-    LU inverse with a separate Cholesky test). SolverError when one is (nearly) singular: a
+    LU inverse with a separate Cholesky test). LinearSolveError when one is (nearly) singular: a
     Cholesky pivot that keeps less than 1e-10 of its diagonal (round-off alone keeps ~1e-16)
     says the frame's rows are (nearly) dependent."""
+    if not np.isfinite(P).all():
+        raise LinearSolveError("the schur preconditioner has non-finite entries (NaN or inf rows)")
     Ui = np.empty_like(P)
     piv = np.zeros(P.shape[:2])
     for i, Pi in enumerate(P):
@@ -64,8 +66,11 @@ def spd_inverse(P: np.ndarray) -> np.ndarray:
         if info == 0:
             piv[i] = np.diagonal(c)
             Ui[i], _ = trtri(c, lower=False)
-    if P.size and not (piv**2 / np.diagonal(P, axis1=1, axis2=2)).min() > 1e-10:
-        raise SolverError(
+    d = np.diagonal(P, axis1=1, axis2=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kept = np.where(d > 0, piv**2 / np.where(d > 0, d, 1.0), 0.0)
+    if P.size and not kept.min() > 1e-10:
+        raise LinearSolveError(
             "the constraint rows of a frame are linearly dependent (schur preconditioner singular)"
         )
     return Ui @ np.swapaxes(Ui, 1, 2)

@@ -11,8 +11,8 @@ and each solve runs preconditioned conjugate gradients on the multipliers:
 Preconditioner (:mod:`mcmr.solvers.preconditioners`, ``solver.preconditioner``): by default
 additive Schwarz over overlapping two-frame windows with the exact blocks of the Schur system;
 it is rebuilt every :data:`REBUILD_EVERY` calls (a preconditioner a few linearisations old costs
-hardly any extra iterations: docs/performance.md), and in between only for the frames whose rows
-in use changed. ``lam`` is warm-started from the previous call's multipliers of the same rows.
+hardly any extra iterations: docs/performance.md), and in between only for the frames whose
+extra rows changed. ``lam`` is warm-started from the previous call's multipliers, slot by slot.
 Rows padded to a common per-frame count are fixed at zero. Iterations stop at the relative
 residual ``rtol`` of the Schur system (exact solves use :data:`EXACT_RTOL`), so x meets the
 constraints to that accuracy and is stationary by construction.
@@ -25,7 +25,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from mcmr.energy import BoneLinearisation, FrameRows
-from mcmr.errors import SolverError
+from mcmr.errors import ConfigError, LinearSolveError, SolverError
 from mcmr.solvers.base import KKTSolution
 from mcmr.solvers.preconditioners import PRECONDITIONERS, RowSet
 
@@ -35,7 +35,7 @@ EXACT_RTOL = 1e-12
 MAX_CG_ITER = 2000
 _pbtrs = sla.get_lapack_funcs("pbtrs", dtype=np.float64)
 REBUILD_EVERY = 5
-"""Calls between preconditioner rebuilds while the rows in use stay the same."""
+"""Calls between full preconditioner rebuilds (partial ones in between)."""
 
 
 class SchurSolver:
@@ -43,7 +43,10 @@ class SchurSolver:
 
     def __init__(self, preconditioner: str = "pairs") -> None:
         if preconditioner not in PRECONDITIONERS:
-            raise ValueError(f"unknown preconditioner {preconditioner!r}")
+            raise ConfigError(
+                f"solver.preconditioner must be one of {sorted(PRECONDITIONERS)}, got "
+                f"{preconditioner!r}"
+            )
         self.precond = PRECONDITIONERS[preconditioner]()
         self.Q: sp.csr_matrix | None = None
         self.lam_prev: np.ndarray | None = None
@@ -64,8 +67,8 @@ class SchurSolver:
             )
         # Per-axis matrices over (frame, joint): unknown 3 (i m + j) + a -> i m + j.
         axes = [Q[a::3, a::3].tocsr() for a in range(3)]
-        # Identical axis blocks share one factor (isotropic energy: all three; a horizontal
-        # no-slide term: x and z). group[a] is axis a's factor.
+        # Identical axis blocks share one factor (isotropic energy: all three; per-axis
+        # stiffness: one each). group[a] is axis a's factor.
         self.groups: list[list[int]] = []
         for a in range(3):
             for g in self.groups:
@@ -83,7 +86,7 @@ class SchurSolver:
                     sla.cholesky_banded(_upper_band(axes[g[0]], u), lower=False, check_finite=False)
                 )
             except np.linalg.LinAlgError:
-                raise SolverError(
+                raise LinearSolveError(
                     "the energy Hessian is not positive definite (the schur solver needs every "
                     "motion pinned by the energy alone): use solver.kind=banded"
                 ) from None
@@ -93,6 +96,7 @@ class SchurSolver:
         self.cg_iterations = []
         self.builds = self.partial_builds = 0  # preconditioner builds this run
         self._prec_live: np.ndarray | None = None
+        self._prec_X: np.ndarray | None = None
         self._prec_age = 0
         self._rows_padded = 0
 
@@ -125,8 +129,8 @@ class SchurSolver:
         B = u.shape[1]
         h = np.broadcast_to(lin.lengths, (n, B))
         E0 = 0 if extra is None else extra.A.shape[1]
-        # Never fewer extra-row slots than at the last call, so that rows coming and going do
-        # not change the shapes back and forth (each change forces a full rebuild).
+        # Never fewer extra-row slots than at the last call that had extra rows, so that rows
+        # coming and going do not change the shapes back and forth (each forces a full rebuild).
         E = max(E0, self._rows_padded if E0 else 0)
         self._rows_padded = E
         R = B + E
@@ -162,7 +166,7 @@ class SchurSolver:
         lam, its, rel = _pcg(op, prec, b, lam, rtol)
         self.cg_iterations.append(its)
         if not np.isfinite(rel) or rel > max(rtol, EXACT_RTOL) * 10:
-            raise SolverError(
+            raise LinearSolveError(
                 f"the schur solve did not converge: relative residual {rel:.2e} after {its} "
                 f"conjugate-gradient iterations (singular or badly conditioned constraints)"
             )
@@ -172,9 +176,10 @@ class SchurSolver:
 
     def _preconditioner(self, rows: RowSet):
         """The preconditioner of these rows. Rebuilt in full every REBUILD_EVERY calls or when
-        the row count changes; otherwise only the frames whose rows in use changed (contact,
-        floor and collision rows come and go a few frames at a time) are rebuilt."""
-        live = rows.live
+        the row count changes; otherwise only for the frames whose extra rows changed (rows
+        come and go, and collision rows are re-linearised, a few frames at a time), so every
+        frame's rows have passed the dependence test of a build."""
+        live, X = rows.live, rows.X
         full = (
             self._prec_live is None
             or self._prec_live.shape != live.shape
@@ -184,11 +189,14 @@ class SchurSolver:
             self._prec, self._prec_age = self.precond.build(rows), 0
             self.builds += 1
         else:
-            changed = np.flatnonzero((self._prec_live != live).any(axis=1))
+            differs = (self._prec_live != live).any(axis=1)
+            if X is not None:
+                differs |= (self._prec_X != X).any(axis=(1, 2))
+            changed = np.flatnonzero(differs)
             if len(changed):
                 self._prec = self.precond.build(rows, changed)
                 self.partial_builds += 1
-        self._prec_live = live.copy()
+        self._prec_live, self._prec_X = live.copy(), None if X is None else X.copy()
         self._prec_age += 1
         return self._prec
 
