@@ -256,10 +256,7 @@ def job_metrics(
         "acceleration": run.solver.acceleration,
         "laplacian_target": run.solver.laplacian_target,
         "window": run.solver.window,
-        "memory_estimate_gb": solve_bytes(
-            scene.n_frames, scene.n_joints, resolve_kind(run.solver.kind)
-        )
-        / 2**30,
+        "memory_estimate_gb": solve_bytes(scene.n_frames, scene.n_joints, memory_kind(run)) / 2**30,
         "memory_budget_gb": run.limits.memory_gb,
     }
     out.update({k: v for k, v in result.stats.items() if not isinstance(v, list | tuple)})

@@ -105,13 +105,13 @@ class LaplacianTerm(Term):
             w = np.concatenate([laplacian_weights(V[i], ed) for i, ed in enumerate(meshes.edges)])
             # One weighted edge-difference operator per (character, character) class of edges:
             # a step's target is their sum, each times its class's factor.
-            row, j, k = fr * m + e[:, 0], fr * m + e[:, 0], fr * m + e[:, 1]
+            j, k = fr * m + e[:, 0], fr * m + e[:, 1]  # row j: w (x_j - x_k)
             cj, ck = scene.character[e[:, 0]], scene.character[e[:, 1]]
             self._classes = []
             for a, b in sorted(set(zip(cj.tolist(), ck.tolist(), strict=True))):
                 on = (cj == a) & (ck == b)
                 D = sp.csr_matrix(
-                    (np.r_[w[on], -w[on]], (np.r_[row[on], row[on]], np.r_[j[on], k[on]])),
+                    (np.r_[w[on], -w[on]], (np.r_[j[on], j[on]], np.r_[j[on], k[on]])),
                     shape=(n * m, n * m),
                 )
                 self._classes.append((a, b, D))

@@ -84,62 +84,6 @@ def _unit_dead(P: np.ndarray, live: np.ndarray) -> np.ndarray:
     return P
 
 
-class FramePreconditioner:
-    """Block Jacobi over frames with P_i = C_i Q_ii^-1 C_i^T (Q_ii: frame i's block of Q)."""
-
-    name = "frame"
-
-    def prepare(self, axes: list, factors: list, group: list[int], n: int, m: int) -> None:
-        del factors, group
-        blocks = np.zeros((3, n, m, m))
-        for a in range(3):
-            c = axes[a].tocoo()  # canonical: no duplicate entries
-            fr = c.row // m
-            own = fr == c.col // m
-            blocks[a, fr[own], c.row[own] % m, c.col[own] % m] = c.data[own]
-        self.block_inv = np.linalg.inv(blocks)  # (3, n, m, m)
-        self._G: np.ndarray | None = None
-        self._G_bones: np.ndarray | None = None
-
-    def _bone_blocks(self, bones: np.ndarray) -> np.ndarray:
-        """(3, n, B, B): per axis and frame, (e_c - e_p)^T Q_ii^-1 (e_c' - e_p')."""
-        if self._G is None or not np.array_equal(self._G_bones, bones):
-            ch, pa = bones[:, 0], bones[:, 1]
-            K = self.block_inv
-            Kc = K[..., ch] - K[..., pa]  # (3, n, m, B): Q_ii^-1 (e_c - e_p)
-            self._G = Kc[:, :, ch] - Kc[:, :, pa]
-            self._G_bones = bones.copy()
-        return self._G
-
-    def build(self, rows: RowSet, frames: np.ndarray | None = None) -> Apply:
-        """Build for ``rows``; with ``frames``, only those frames' blocks are rebuilt."""
-        f = slice(None) if frames is None else frames
-        u, B, X, live = rows.u[f], rows.B, rows.X, rows.live[f]
-        R = live.shape[1]
-        G = self._bone_blocks(rows.bones)[:, f]
-        P = np.zeros((len(u), R, R))
-        for a in range(3):
-            P[:, :B, :B] += u[:, :, None, a] * u[:, None, :, a] * G[a]
-        if X is not None and X.shape[1]:
-            ch, pa = rows.bones[:, 0], rows.bones[:, 1]
-            for a in range(3):
-                K = self.block_inv[a][f]  # (frames, m, m)
-                Kb = K[:, ch] - K[:, pa]  # bone rows x Q_ii^-1, before the direction
-                Xa = np.ascontiguousarray(X[f][:, :, a::3])  # (frames, E, m)
-                P[:, :B, B:] += (Kb @ np.swapaxes(Xa, 1, 2)) * u[:, :, a, None]
-                P[:, B:, B:] += Xa @ K @ np.swapaxes(Xa, 1, 2)
-            P[:, B:, :B] = np.swapaxes(P[:, :B, B:], 1, 2)
-        P = _unit_dead(P, live)
-        if frames is None:
-            self.Pinv = np.empty_like(P)
-        self.Pinv[f] = spd_inverse(P)  # applied tens of times: one product beats two solves
-
-        def apply(r: np.ndarray) -> np.ndarray:
-            return np.matmul(self.Pinv, r[..., None])[..., 0]
-
-        return apply
-
-
 class PairPreconditioner:
     """Additive Schwarz over the overlapping windows of frames (k, k+1), exact blocks of S.
 
@@ -242,6 +186,40 @@ class PairPreconditioner:
             z[-1] = 0.0
             z[1:] += t[..., 0]
             return z
+
+        return apply
+
+
+class FramePreconditioner(PairPreconditioner):
+    """Block Jacobi over frames with P_i = C_i Q_ii^-1 C_i^T (Q_ii: frame i's own block of Q):
+    the pairs preconditioner's frame blocks, with Q_ii^-1 in place of the blocks of Q^-1 and
+    no windows."""
+
+    name = "frame"
+
+    def prepare(self, axes: list, factors: list, group: list[int], n: int, m: int) -> None:
+        self.group, self.n, self.m = group, n, m
+        self.Z = []
+        for g in range(len(factors)):  # each axis group's frame blocks of Q, inverted
+            c = axes[group.index(g)].tocoo()  # canonical: no duplicate entries
+            fr = c.row // m
+            own = fr == c.col // m
+            Z = np.zeros((n, 2, m, m))  # [:, 1] (the next frame) stays 0: no windows
+            Z[fr[own], 0, c.row[own] % m, c.col[own] % m] = c.data[own]
+            Z[:, 0] = np.linalg.inv(Z[:, 0])
+            self.Z.append(Z)
+        self._bones = self._M = self._GZ = self._ZG = None
+
+    def build(self, rows: RowSet, frames: np.ndarray | None = None) -> Apply:
+        """Build for ``rows``; with ``frames``, only those frames' blocks are rebuilt."""
+        f = slice(None) if frames is None else frames
+        P = self.blocks(rows, f, slice(0), slice(0))[0]
+        if frames is None:
+            self.Pinv = np.empty_like(P)
+        self.Pinv[f] = spd_inverse(P)  # applied tens of times: one product beats two solves
+
+        def apply(r: np.ndarray) -> np.ndarray:
+            return np.matmul(self.Pinv, r[..., None])[..., 0]
 
         return apply
 

@@ -138,8 +138,11 @@ class SchurSolver:
         Hc = lin.H.tocoo()
         rows, cols, vals = [(Hc.row // B) * R + Hc.row % B], [Hc.col], [Hc.data]
         if E:
-            pad = ((0, 0), (0, E - E0))
-            extra = FrameRows(np.pad(extra.A, pad + ((0, 0),)), np.pad(extra.r, pad), extra.count)
+            if E > E0:
+                pad = ((0, 0), (0, E - E0))
+                extra = FrameRows(
+                    np.pad(extra.A, pad + ((0, 0),)), np.pad(extra.r, pad), extra.count
+                )
             h = np.concatenate([h, extra.r], axis=1)
             live = np.arange(R)[None, :] < (B + extra.count)[:, None]
             f, e, col = np.nonzero(extra.A)
@@ -159,7 +162,7 @@ class SchurSolver:
         qc = self._qinv(c.reshape(n, s))
         b = np.where(live, (Cs @ qc.ravel()).reshape(n, R) - h, 0.0)
         lam = np.zeros((n, R))
-        if self.lam_prev is not None and self.lam_prev.shape[0] == n:
+        if self.lam_prev is not None:
             k = min(R, self.lam_prev.shape[1])
             lam[:, :k] = self.lam_prev[:, :k]
             lam = np.where(live, lam, 0.0)
