@@ -136,12 +136,23 @@ def _sequence(args: list[str]) -> int:
     a.add_argument("--names", nargs="+", help="character names (default A, B, ...)")
     a.add_argument("--conf-dir", help="where to write (default: $MCMR_CONF_DIR or ~/.config)")
     a.add_argument("--force", action="store_true", help="replace an existing config")
+    a.add_argument("--data-dir", help="where relative files are (default: $MCMR_DATA_DIR)")
     ns = p.parse_args(args)
     path = add_sequence(
         ns.name, ns.files, ns.conf_dir, ns.unit, ns.fps, ns.drop_first_frame, ns.contact,
         ns.names, ns.force, ns.up_axis, ns.handedness,
     )  # fmt: skip
     print(path)
+    from mcmr.errors import DataError
+    from mcmr.user_sequences import write_inferred_skeleton
+
+    try:
+        skel = write_inferred_skeleton(ns.name, path, ns.data_dir, ns.force)
+        print(
+            f"{skel}: the skeleton inferred from the files (edit it; use with skeleton={ns.name})"
+        )
+    except DataError as e:  # the files are not in the data directory yet: runs infer it
+        print(f"no skeleton config written ({e}); runs infer the skeleton themselves")
     if ns.conf_dir:
         print(
             f"use it with: mcmr run sequence={ns.name} 'hydra.searchpath=[file://{Path(ns.conf_dir).resolve()}]'"

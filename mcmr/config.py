@@ -11,6 +11,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
@@ -103,6 +104,40 @@ class CharacterFile:
         return dataclasses.replace(base, **over)
 
 
+VARIANT_RIGS = ("smpl_like", "lab_like")
+
+
+@dataclass
+class VariantConfig:
+    """A stress variant of a sequence's capture (``experiment=stress``; :mod:`mcmr.variants`):
+    files rewritten as another lab would deliver them, read back through the same route a
+    user's files take (no skeleton config names them).
+
+    Attributes:
+        rig: the first character's file rewritten as another rig: 'smpl_like' (22 joints, no
+            head end, SMPL-like names) or 'lab_like' (27 joints, four spine joints, finger ends).
+        z_up_metres: every file rewritten Z-up in metres (read with unit 1, up axis z).
+        approach: the last character moved toward the first (horizontally, on every frame)
+            until their source capsules overlap by ``approach_overlap`` metres at their closest.
+        approach_overlap: metres.
+    """
+
+    rig: str | None = None
+    z_up_metres: bool = False
+    approach: bool = False
+    approach_overlap: float = 0.02
+
+    @property
+    def active(self) -> bool:
+        return bool(self.rig or self.z_up_metres or self.approach)
+
+    def validate(self) -> None:
+        if self.rig is not None and self.rig not in VARIANT_RIGS:
+            raise ConfigError(f"sequence.variant.rig must be null or one of {VARIANT_RIGS}")
+        if not (np.isfinite(self.approach_overlap) and 0 <= self.approach_overlap < 1):
+            raise ConfigError("sequence.variant.approach_overlap must be in [0, 1) metres")
+
+
 @dataclass
 class SequenceConfig:
     """One multi-person trial: files (relative to the data directory), range, rate, units."""
@@ -121,8 +156,10 @@ class SequenceConfig:
     loop_to: int | None = None
     interaction_threshold: float | None = None
     contact_threshold: float | None = None
+    variant: VariantConfig = field(default_factory=VariantConfig)
 
     def validate(self) -> None:
+        self.variant.validate()
         for key in ("interaction_threshold", "contact_threshold"):
             v = getattr(self, key)
             if v is not None and not v > 0:
@@ -155,9 +192,20 @@ class SequenceConfig:
 
 @dataclass
 class SkeletonConfig:
-    """Joint selection, stiffness classes and end effectors of one source skeleton."""
+    """Joint selection, stiffness classes and end effectors of one source skeleton.
+
+    Attributes (beyond the body-part maps, each inferred from the topology when left empty:
+    :mod:`mcmr.topology`):
+        infer_joints: choose the joints to keep from each file's tree (the length rule of
+            :mod:`mcmr.topology`) instead of ``drop``/``end_sites``; a file that ``drop`` or
+            ``end_sites`` name joints it does not have gets its joints inferred too (logged).
+        capsule_radius: radius per capsule class (metres, for a body at scale 1): what the
+            method keeps apart (``method.collisions``); the metrics measure with their own
+            ``metrics.capsule_radius`` where it is set, else these.
+    """
 
     name: str = "?"
+    infer_joints: bool = False
     drop: list[str] = field(default_factory=list)
     end_sites: list[str] = field(default_factory=list)
     merge_coincident: bool = True
@@ -169,10 +217,14 @@ class SkeletonConfig:
     knees: list[str] = field(default_factory=list)
     elbows: list[str] = field(default_factory=list)
     bone_class: dict[str, str] = field(default_factory=dict)
+    capsule_radius: dict[str, float] = field(default_factory=dict)
     foot_contact: FootContactSpec = field(default_factory=FootContactSpec)
 
     def validate(self) -> None:
         self.foot_contact.validate()
+        for cls, r in self.capsule_radius.items():
+            if not (np.isfinite(r) and 0 < r < 10):
+                raise ConfigError(f"skeleton.capsule_radius.{cls} must be in (0, 10) m, got {r!r}")
         for joint, cls in self.stiffness.items():
             if cls not in STIFFNESS_CLASSES:
                 raise ConfigError(
@@ -210,6 +262,7 @@ class MetricsConfig:
     penetration_depth: float = 0.01
     planted_speed: float = 0.2
     planted_height: float = 0.1
+    approach_threshold: float = 0.25
     capsule_radius: dict[str, float] = field(default_factory=dict)
 
     def validate(self) -> None:
@@ -225,12 +278,13 @@ class MetricsConfig:
             foot_contact=skel.foot_contact if skel.foot_contact.joints else None,
             elbows=tuple(skel.elbows),
             bone_class=dict(skel.bone_class),
-            radius=dict(self.capsule_radius),
+            radius=dict(self.capsule_radius or skel.capsule_radius),
             interaction_threshold=self.interaction_threshold,
             contact_threshold=self.contact_threshold,
             penetration_depth=self.penetration_depth,
             planted_speed=self.planted_speed,
             planted_height=self.planted_height,
+            approach_threshold=self.approach_threshold,
             floor_height=skel.floor_height,
         )
 

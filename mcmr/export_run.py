@@ -12,7 +12,13 @@ from mcmr.errors import DataError
 from mcmr.io.data import locate
 from mcmr.io.export import write_bvh, write_positions_csv
 from mcmr.io.motion_file import SourceFrames, read_motion_data, source_frames
-from mcmr.pipeline import OUTPUT_NPZ, RUN_CONFIG, joint_selection, load_options, read_outputs
+from mcmr.pipeline import (
+    OUTPUT_NPZ,
+    RUN_CONFIG,
+    character_selection,
+    load_options,
+    read_outputs,
+)
 from mcmr.scenes import ping_pong_indices
 
 
@@ -30,12 +36,13 @@ def load_run(run_dir: str | Path, data_dir: str | None = None) -> tuple[RunConfi
 
 def character_sources(run: RunConfig, z: dict) -> list[SourceFrames]:
     """Every character's source rotations, on the job's frames (checked against its source)."""
-    opts, sel = load_options(run.sequence, run.limits), joint_selection(run.skeleton)
+    opts = load_options(run.sequence, run.limits)
     out = []
     for c, ch in enumerate(run.sequence.characters):
         path = locate(ch.file, run.data_dir, key=f"sequence.characters[{ch.name}].file")
         own = ch.load_options(opts)
-        src = source_frames(read_motion_data(path, own), own, sel)
+        data = read_motion_data(path, own)
+        src = source_frames(data, own, character_selection(data, own, run.skeleton))
         if run.sequence.loop_to is not None:
             idx = ping_pong_indices(src.joint_frames.shape[0], run.sequence.loop_to)
             from mcmr.motion import Motion

@@ -116,3 +116,44 @@ def selection_indices(
         [rest[j] - rest[kept_parent[j]] if kept_parent[j] >= 0 else rest[j] for j in idx]
     )
     return idx, kept_parent, new_parents, new_offsets
+
+
+def selection_fits(selection: JointSelection, names: Sequence[str]) -> list[str]:
+    """The joints ``selection`` names (drop, end_sites) that are not in ``names``."""
+    known = set(names)
+    return [x for x in (*selection.drop, *selection.end_sites) if x not in known]
+
+
+def infer_joint_selection(
+    names: Sequence[str],
+    parents: np.ndarray,
+    offsets: np.ndarray,
+    is_end_site: np.ndarray,
+    source: str = "the file",
+) -> JointSelection:
+    """The joints to keep of a file skeleton no config describes (:mod:`mcmr.topology`'s
+    length rule): tiny leaves dropped, zero offsets merged, the head's end site kept.
+
+    Args:
+        names, parents (J,), offsets (J, 3) metres (any up axis), is_end_site (J,).
+    """
+    from mcmr.topology import head_end_site, infer_parts, infer_selection
+
+    inferred = infer_selection(names, parents, offsets, is_end_site)
+    first = JointSelection(drop=inferred.drop, source=f"inferred skeleton of {source}")
+    idx, _, new_parents, new_offsets = selection_indices(
+        names, parents, offsets, is_end_site, first
+    )
+    rest = np.zeros((len(idx), 3))
+    for k, p in enumerate(new_parents):
+        rest[k] = new_offsets[k] + (rest[p] if p >= 0 else 0.0)
+    kept = [names[j] for j in idx]
+    parts = infer_parts(kept, new_parents, rest, source)
+    head = parts.end_effectors[-1]
+    ends = head_end_site(names, parents, offsets, is_end_site, head, inferred.span)
+    return JointSelection(
+        drop=inferred.drop,
+        end_sites=ends,
+        merge_coincident=True,
+        source=f"inferred skeleton of {source}",
+    )

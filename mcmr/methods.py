@@ -36,6 +36,18 @@ class Method:
         interaction_contacts: end effectors of different characters in contact in the source
             keep their source offset (a soft term of weight ``interaction_weight``).
         pin_weight: the root pin's weight for this method (None: ``solver.pin_weight``).
+        contact_distance: end effectors of different characters closer than this fraction of
+            the characters' span (their longest joint-to-joint path, about 1.25 standing
+            heights: 0.13 is 0.27 m for a 1.7 m person) in the source are in contact
+            (``interaction_contacts``), unless the sequence sets ``contact_threshold`` in
+            metres; the pair the sequence declares (``sequence.contact``) is kept near its
+            closest approach whatever its distance.
+        lift: no character rises above its scaled source height over the floor: on every
+            frame, the joint of each character that is lowest in the source stays at most
+            ``lift_margin`` (m) above its source height scaled about the floor (inequality).
+        touch: bone pairs of different characters may come as close as their axes are in the
+            source (touching hands, a body on a back), where that is closer than their capsule
+            radii (``collisions``): touch is not penetration.
     """
 
     name: str = "db_ws"
@@ -51,6 +63,10 @@ class Method:
     interaction_contacts: bool = False
     interaction_weight: float = 10.0
     pin_weight: float | None = None
+    contact_distance: float = 0.13
+    lift: bool = False
+    lift_margin: float = 0.01
+    touch: bool = False
 
     def __post_init__(self) -> None:
         if self.mesh not in (*MESH_KINDS, "none"):
@@ -67,7 +83,7 @@ class Method:
             )
         if self.pin_weight is not None and not (0 < self.pin_weight < float("inf")):
             raise ConfigError(f"method.pin_weight must be null or > 0, got {self.pin_weight!r}")
-        for key in ("slide_weight", "interaction_weight"):
+        for key in ("slide_weight", "interaction_weight", "contact_distance", "lift_margin"):
             v = getattr(self, key)
             if not (v >= 0 and v < float("inf")):
                 raise ConfigError(f"method.{key} must be a number >= 0, got {v!r}")
@@ -79,7 +95,7 @@ class Method:
     @property
     def is_paper(self) -> bool:
         """The paper's formulation: none of mcmr's own parts switched on."""
-        own = (self.contacts, self.floor, self.collisions, self.interaction_contacts)
+        own = (self.contacts, self.floor, self.collisions, self.interaction_contacts, self.lift)
         return self.laplacian == "paper" and not any(own)
 
 

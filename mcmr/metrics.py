@@ -35,6 +35,9 @@ class MetricsSpec:
         bone_class: bone (child joint name) -> capsule class; radius: class -> metres.
         interaction_threshold: source distance (m) below which a cross-character joint pair counts.
         contact_threshold: end-effector distance (m) that counts as contact.
+        approach_threshold: end-effector pairs of different characters that come closer than
+            this (m) in the source are checked at their closest approach
+            (:func:`approach_metrics`).
         penetration_depth: capsule overlap (m) above which a frame counts as penetrating.
         planted_speed: horizontal source foot speed (m/s) below which a foot is planted...
         planted_height: ...if it is also at most this far (m) above the floor.
@@ -58,6 +61,7 @@ class MetricsSpec:
     knees: Sequence[str] = ()
     elbows: Sequence[str] = ()
     foot_contact: FootContactSpec | None = None
+    approach_threshold: float = 0.25
 
     def __post_init__(self) -> None:
         for key in (
@@ -66,6 +70,7 @@ class MetricsSpec:
             "penetration_depth",
             "planted_speed",
             "planted_height",
+            "approach_threshold",
         ):
             v = getattr(self, key)
             if not (np.isfinite(v) and v > 0):
@@ -158,6 +163,29 @@ def interaction_metrics(out: np.ndarray, src: np.ndarray, sk: Skeletons, spec: M
     }
 
 
+def approach_metrics(out: np.ndarray, src: np.ndarray, sk: Skeletons, spec: MetricsSpec):
+    """End effectors of different characters that come within ``spec.approach_threshold`` in
+    the source: at each pair's closest source frame, the change of their distance (m).
+    ``approach_pairs`` (count), ``approach_change_max``, ``approach_change_mean`` (None: no
+    such pair)."""
+    pairs = _cross_pairs(sk)
+    eff = np.concatenate([sk.joints_named(n) for n in spec.end_effectors] or [np.zeros(0, int)])
+    is_eff = np.zeros(len(sk.character), bool)
+    is_eff[eff] = True
+    pairs = pairs[is_eff[pairs[:, 0]] & is_eff[pairs[:, 1]]]
+    d_src = np.linalg.norm(src[:, pairs[:, 0]] - src[:, pairs[:, 1]], axis=-1)
+    close = d_src.min(axis=0, initial=np.inf) < spec.approach_threshold if len(pairs) else []
+    pairs, d_src = pairs[close], d_src[:, close]
+    f = np.argmin(d_src, axis=0)
+    d_out = np.linalg.norm(out[f, pairs[:, 0]] - out[f, pairs[:, 1]], axis=-1)
+    change = np.abs(d_out - d_src[f, np.arange(len(pairs))])
+    return {
+        "approach_pairs": int(len(pairs)),
+        "approach_change_max": _none_if_empty(change, np.max),
+        "approach_change_mean": _none_if_empty(change, np.mean),
+    }
+
+
 def posture_metrics(out: np.ndarray, src: np.ndarray, sk: Skeletons, spec: MetricsSpec):
     """Bone direction change per stiffness class; spine bending and squash."""
     b = sk.bones
@@ -179,13 +207,14 @@ def posture_metrics(out: np.ndarray, src: np.ndarray, sk: Skeletons, spec: Metri
             res[f"pose_dev_{cls}_deg_c{c}"] = _none_if_empty(ang[:, sel], np.mean)
     bends, squashes = [], []
     for c in range(C):
-        chain = []
-        for name in spec.spine:
-            j = [k for k in sk.joints_named(name) if sk.character[k] == c]
-            if not j:
-                raise ConfigError(f"skeleton.spine: joint {name!r} missing in character {c}")
-            chain.append(j[0])
+        # this character's spine joints, root first (several rigs: each has its own names)
+        chain = sorted(k for name in spec.spine for k in sk.joints_named(name)
+                       if sk.character[k] == c)  # fmt: skip
         if len(chain) < 2:
+            if spec.spine:
+                raise ConfigError(
+                    f"skeleton.spine: fewer than two of {list(spec.spine)} in character {c}"
+                )
             continue
         seg_o = np.diff(out[:, chain], axis=1)
         seg_s = np.diff(src[:, chain], axis=1)
@@ -533,6 +562,7 @@ def compute_metrics(
     res: dict = {}
     res.update(bone_length_metrics(out, skeletons, lengths))
     res.update(interaction_metrics(out, src, skeletons, spec))
+    res.update(approach_metrics(out, src, skeletons, spec))
     res.update(posture_metrics(out, src, skeletons, spec))
     mesh = _reference_mesh(src)
     res["laplacian_energy"] = reference_laplacian_energy(out, src, mesh)

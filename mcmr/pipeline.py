@@ -17,12 +17,12 @@ from typing import Any
 import numpy as np
 from omegaconf import OmegaConf
 
-from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig
-from mcmr.errors import DataError, ValidationError
+from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig, VariantConfig
+from mcmr.errors import ConfigError, DataError, ValidationError
 from mcmr.io.atomic import atomic_write, atomic_write_text, write_json
 from mcmr.io.data import locate
-from mcmr.io.motion_file import LoadOptions, load_motion
-from mcmr.joints import JointSelection
+from mcmr.io.motion_file import LoadOptions, MotionData, motion_from_bvh, read_motion_data, renamed
+from mcmr.joints import JointSelection, infer_joint_selection, selection_fits
 from mcmr.limits import Limits, fit_window, solve_bytes
 from mcmr.metrics import Skeletons, compute_metrics, contact_gap_metrics
 from mcmr.metrics import capsule_radii as bone_capsule_radii
@@ -68,31 +68,153 @@ def joint_selection(skel: SkeletonConfig) -> JointSelection:
     )
 
 
+def character_selection(
+    data: MotionData, opts: LoadOptions, skel: SkeletonConfig
+) -> JointSelection:
+    """The joints to keep of one parsed file: ``skel``'s selection, or, with
+    ``skel.infer_joints`` or where ``skel`` names joints the file lacks, the selection inferred
+    from the file's tree (:func:`mcmr.joints.infer_joint_selection`; logged)."""
+    sel = joint_selection(skel)
+    tree = renamed(data, opts.rename)
+    missing = selection_fits(sel, tree.names)
+    if not skel.infer_joints and not missing:
+        return sel
+    if missing:
+        log.warning(
+            "%s: skeleton config %r does not fit this file (no joints %s): inferring its "
+            "skeleton from the file's joint tree (skeleton=auto)",
+            data.path, skel.name, missing[:4],
+        )  # fmt: skip
+    offsets = np.asarray(tree.offsets, float) * opts.unit
+    inferred = infer_joint_selection(tree.names, tree.parents, offsets, tree.is_end_site, data.path)
+    log.info(
+        "%s: inferred joints: dropped %s (tiny leaves), end sites kept %s, zero offsets merged",
+        data.path, list(inferred.drop), list(inferred.end_sites),
+    )  # fmt: skip
+    return inferred
+
+
 def load_scene(
     seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None, limits: Limits | None = None
 ) -> Scene:
     """Read every character file of ``seq`` (relative to the data directory, or absolute) into
     a scene, within ``limits`` (default :class:`Limits`)."""
-    opts, sel = load_options(seq, limits), joint_selection(skel)
+    if seq.variant.active:
+        seq = variant_sequence(seq, data_dir)
+    opts = load_options(seq, limits)
     chars = []
     for c in seq.characters:
         path = locate(c.file, data_dir, key=f"sequence.characters[{c.name}].file")
-        motion = load_motion(path, c.load_options(opts), sel)
+        own = c.load_options(opts)
+        data = read_motion_data(path, own)
+        sel = character_selection(data, own, skel)
+        motion = motion_from_bvh(data, own, sel)
         if c.offset is not None:  # placed side by side with the others
             motion = Motion(motion.skeleton, motion.positions + np.asarray(c.offset), motion.fps)
-        chars.append(Character(c.name, motion))
+        chars.append(Character(c.name, motion, inferred=sel != joint_selection(skel)))
     try:
         scene = make_scene(chars)
     except ValidationError as e:
         files = ", ".join(c.file for c in seq.characters)
         raise ValidationError(f"sequence {seq.name!r} ({files}): {e}") from None
+    if seq.variant.approach and scene.n_characters >= 2:
+        scene = approached(scene, seq.variant.approach_overlap)
     return scene if seq.loop_to is None else loop_with_reverse(scene, seq.loop_to)
+
+
+VARIANTS_VERSION = 1
+"""Bumped when :mod:`mcmr.variants` writes other files: cached variants are then rewritten."""
+
+
+def variant_cache_dir() -> Path:
+    """Where stress-variant files are written: ``$MCMR_CACHE_DIR``, else ``~/.cache/mcmr``."""
+    return Path(os.environ.get("MCMR_CACHE_DIR") or Path.home() / ".cache" / "mcmr") / "variants"
+
+
+def variant_sequence(seq: SequenceConfig, data_dir: str | None) -> SequenceConfig:
+    """``seq`` with its files rewritten as ``seq.variant`` says (:mod:`mcmr.variants`; written
+    once into :func:`variant_cache_dir`, named by a hash of the source file and the variant),
+    and the loading options a user would declare for them (unit, up axis, no T-pose row)."""
+    import hashlib
+
+    from mcmr.variants import make_variant
+
+    v = seq.variant
+    if not (v.rig or v.z_up_metres):
+        return seq
+    chars = []
+    for i, c in enumerate(seq.characters):
+        path = locate(c.file, data_dir, key=f"sequence.characters[{c.name}].file")
+        if path.suffix.lower() != ".bvh":
+            raise ConfigError(f"sequence.variant: {path} is not a BVH file (variants need BVH)")
+        rig = v.rig if i == 0 else None
+        unit = c.unit or seq.unit
+        drop = seq.drop_first_frame if c.drop_first_frame is None else c.drop_first_frame
+        h = hashlib.sha256(path.read_bytes())
+        h.update(f"|{VARIANTS_VERSION}|{rig}|{v.z_up_metres}|{unit}|{drop}".encode())
+        name = h.hexdigest()[:16]
+        out = variant_cache_dir() / f"{path.stem}_{rig or 'same'}_{name}.bvh"
+        if not out.is_file():
+            out.parent.mkdir(parents=True, exist_ok=True)
+            make_variant(path, out, rig=rig, z_up_metres=v.z_up_metres, unit=unit, drop_t_pose=drop)
+        over: dict[str, Any] = {"file": str(out), "drop_first_frame": False}
+        if v.z_up_metres:
+            over.update(unit=1.0, up_axis="z")
+        chars.append(dataclasses.replace(c, **over))
+    contact = seq.contact
+    if contact and v.rig:  # the first character's contact joint by its name in the new rig
+        from mcmr.variants import LAB_LIKE_RENAME, SMPL_LIKE_RENAME
+
+        names = SMPL_LIKE_RENAME if v.rig == "smpl_like" else LAB_LIKE_RENAME
+        contact = [names.get(contact[0], contact[0]), *contact[1:]]
+    return dataclasses.replace(
+        seq, characters=chars, contact=contact, variant=VariantConfig(approach=v.approach)
+    )
+
+
+def approached(scene: Scene, overlap: float) -> Scene:
+    """``scene`` with its last character moved horizontally toward the first, on every frame,
+    until, at the frame where their roots are closest, their closest bones' axes are ``overlap``
+    metres inside two typical limb capsules (0.06 m radius each) of each other."""
+    from mcmr.conventions import GROUND_AXES
+    from mcmr.geometry import segment_closest
+
+    a, b = scene.joint_slice(0), scene.joint_slice(scene.n_characters - 1)
+    ra, rb = scene.roots[0], scene.roots[-1]
+    g = list(GROUND_AXES)
+    gap = np.linalg.norm(scene.positions[:, ra, g] - scene.positions[:, rb, g], axis=1)
+    f = int(np.argmin(gap))
+    u = np.zeros(3)
+    u[g] = scene.positions[f, ra, g] - scene.positions[f, rb, g]
+    u /= max(np.linalg.norm(u), 1e-12)
+    bones = scene.bones
+    ba = bones[(bones[:, 0] >= a.start) & (bones[:, 0] < a.stop)]
+    bb = bones[(bones[:, 0] >= b.start) & (bones[:, 0] < b.stop)]
+    P = scene.positions[f]
+    radius = 0.06  # a typical limb capsule: both radii together 0.12 m
+    d = segment_closest(
+        P[ba[:, 0]][:, None], P[ba[:, 1]][:, None], P[bb[:, 0]][None], P[bb[:, 1]][None]
+    )[2]
+    # move until the closest bones are `overlap` inside each other's capsules
+    shift = float(d.min()) - 2 * radius + overlap
+    chars = list(scene.characters)
+    last = chars[-1]
+    moved = Motion(last.motion.skeleton, last.motion.positions + shift * u, last.motion.fps)
+    chars[-1] = Character(last.name, moved, last.inferred)
+    log.info("sequence variant: %r moved %.3f m toward %r", last.name, shift, chars[0].name)
+    return make_scene(chars)
+
+
+LIST_PARTS = ("spine", "feet", "end_effectors", "knees", "elbows")
 
 
 def complete_skeleton(skel: SkeletonConfig, scene: Scene) -> SkeletonConfig:
     """``skel`` with every body-part entry it leaves empty (stiffness classes, spine, feet, end
     effectors, knees, elbows, capsule classes, contact feet) inferred from the scene's
-    skeletons (:mod:`mcmr.topology`); entries the config names are kept as they are."""
+    skeletons (:mod:`mcmr.topology`), and with the parts of every character whose file the
+    config does not describe (another rig: its joints were inferred, ``Character.inferred``)
+    inferred and added; entries the config names are kept as they are (a joint of a described
+    file missing from them is an error later, naming it). Logs what it inferred."""
     want = {
         "stiffness": not skel.stiffness,
         "spine": not skel.spine,
@@ -103,23 +225,46 @@ def complete_skeleton(skel: SkeletonConfig, scene: Scene) -> SkeletonConfig:
         "bone_class": not skel.bone_class,
         "contact": not skel.foot_contact.joints,
     }
-    if not any(want.values()):
+    foreign = [ch for ch in scene.characters if ch.inferred]
+    if not any(want.values()) and not foreign:
         return skel
     per = []
     for ch in scene.characters:
         sk = ch.motion.skeleton
-        per.append(
-            infer_parts(sk.names, sk.parents, ch.motion.positions[0], f"character {ch.name!r}")
-        )
-    parts = merge_parts(per)
-    over: dict[str, Any] = {k: getattr(parts, k) for k in want if want[k] and k != "contact"}
-    if want["contact"]:
-        over["foot_contact"] = dataclasses.replace(skel.foot_contact, joints=parts.contact_joints)
+        parts = infer_parts(sk.names, sk.parents, ch.motion.positions[0], f"character {ch.name!r}")
+        if ch in foreign:
+            log.info("character %r: inferred body parts: %s", ch.name, parts.describe())
+        per.append((ch in foreign, parts))
+    every = merge_parts([p for _, p in per])
+    other = merge_parts([p for f, p in per if f])
+    over: dict[str, Any] = {}
+    for key in ("stiffness", "bone_class"):
+        mine = dict(getattr(skel, key))
+        add = getattr(every if want[key] else other, key)
+        over[key] = {**mine, **{k: v for k, v in add.items() if k not in mine}}
+    for key in LIST_PARTS:
+        mine = list(getattr(skel, key))
+        add = getattr(every if want[key] else other, key)
+        over[key] = mine + [n for n in add if n not in mine]
+    mine = list(skel.foot_contact.joints)
+    add = (every if want["contact"] else other).contact_joints
+    over["foot_contact"] = dataclasses.replace(
+        skel.foot_contact, joints=mine + [n for n in add if n not in mine]
+    )
     return dataclasses.replace(skel, **over)
+
+
+def resolve_variant(run: RunConfig) -> RunConfig:
+    """``run`` with its sequence's stress variant written out (:func:`variant_sequence`): the
+    files, units, axes and contact joint names the job actually reads."""
+    if not (run.sequence.variant.rig or run.sequence.variant.z_up_metres):
+        return run
+    return dataclasses.replace(run, sequence=variant_sequence(run.sequence, run.data_dir))
 
 
 def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
     """Retarget ``scene`` as ``run`` says. Returns the result and the target bone lengths."""
+    run = resolve_variant(run)
     run = dataclasses.replace(run, skeleton=complete_skeleton(run.skeleton, scene))
     lengths = target_lengths(scene, run.target.scales, run.target.bone_lengths)
     method = run.method
@@ -141,7 +286,8 @@ def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
         foot_contact=run.skeleton.foot_contact,
         capsule_radius=capsule_radii(run, scene) if method.collisions else None,
         end_effectors=tuple(run.skeleton.end_effectors),
-        contact_threshold=run.sequence.contact_threshold or run.metrics.contact_threshold,
+        contact_threshold=run.sequence.contact_threshold,
+        contact=run.sequence.contact,
     )
     return result, lengths
 
@@ -183,10 +329,10 @@ def fit_solver_memory(run: RunConfig, scene: Scene) -> SolverConfig:
 
 def capsule_radii(run: RunConfig, scene: Scene) -> np.ndarray:
     """(B,) capsule radius of each bone at scale 1 (``skeleton.bone_class`` ->
-    ``metrics.capsule_radius``), metres."""
+    ``skeleton.capsule_radius``), metres: the method's, never the metrics'."""
     return bone_capsule_radii(
-        scene.joint_names, scene.bones, run.skeleton.bone_class, run.metrics.capsule_radius,
-        " (method.collisions needs one for every bone)",
+        scene.joint_names, scene.bones, run.skeleton.bone_class, run.skeleton.capsule_radius,
+        " (skeleton.capsule_radius; method.collisions needs one for every bone)",
     )  # fmt: skip
 
 
@@ -216,6 +362,7 @@ def solve_timed(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarra
 
 def quality_metrics(run: RunConfig, scene: Scene, result: RetargetResult, lengths) -> dict:
     """The quality metrics of ``result`` (positions only; see :mod:`mcmr.metrics`)."""
+    run = resolve_variant(run)
     run = dataclasses.replace(run, skeleton=complete_skeleton(run.skeleton, scene))
     sk = Skeletons(scene.joint_names, scene.parents, scene.character)
     spec = run.metrics.to_spec(run.skeleton)
@@ -346,6 +493,10 @@ def run_to_dir(
     # Every launcher and `mcmr reproduce` come through here: the BLAS thread count is the job's
     # own, not the worker process's (mcmr.threads).
     with fixed_blas_threads(run.blas_threads) as blas:
+        resolved = resolve_variant(run)
+        if resolved is not run:  # record the files the job reads (export reads them again)
+            run = resolved
+            atomic_write_text(out / RUN_CONFIG, OmegaConf.to_yaml(OmegaConf.structured(run)))
         if scene is None:
             scene = load_scene(run.sequence, run.skeleton, run.data_dir, run.limits)
         inferred = complete_skeleton(run.skeleton, scene)

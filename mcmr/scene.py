@@ -24,10 +24,15 @@ RIGID_TOL = 1e-6
 
 @dataclass(frozen=True)
 class Character:
-    """One named character: a motion (which holds its skeleton)."""
+    """One named character: a motion (which holds its skeleton).
+
+    ``inferred``: its joints were chosen from its file's tree because the skeleton config does
+    not describe that file (another rig): its body parts are inferred too.
+    """
 
     name: str
     motion: Motion
+    inferred: bool = False
 
 
 @dataclass(frozen=True)

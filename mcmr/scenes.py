@@ -26,7 +26,9 @@ def loop_with_reverse(scene: Scene, n_frames: int) -> Scene:
         raise ConfigError(f"n_frames must be >= 1, got {n_frames}")
     idx = ping_pong_indices(scene.n_frames, n_frames)
     chars = [
-        Character(c.name, Motion(c.motion.skeleton, c.motion.positions[idx], c.motion.fps))
+        Character(
+            c.name, Motion(c.motion.skeleton, c.motion.positions[idx], c.motion.fps), c.inferred
+        )
         for c in scene.characters
     ]
     return make_scene(chars)

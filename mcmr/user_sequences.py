@@ -96,3 +96,59 @@ def add_sequence(
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, header + OmegaConf.to_yaml(OmegaConf.create(cfg)))
     return path
+
+
+def write_inferred_skeleton(
+    name: str, sequence: Path, data_dir: str | None = None, force: bool = False
+) -> Path:
+    """Infer the skeleton of the sequence config ``sequence`` from its files (every joint
+    choice and body-part map, :mod:`mcmr.topology`) and write it as a skeleton config
+    ``<conf>/skeleton/<name>.yaml`` beside it, for the user to read and edit (then run with
+    ``skeleton=<name>``). Runs without it infer the same skeleton themselves."""
+    from mcmr.config import SequenceConfig, SkeletonConfig
+    from mcmr.io.data import locate
+    from mcmr.io.motion_file import read_motion_data
+    from mcmr.pipeline import character_selection, complete_skeleton, load_options, load_scene
+
+    out = sequence.parent.parent / "skeleton" / f"{name}.yaml"
+    if (conf_dir() / "skeleton" / f"{name}.yaml").is_file():
+        raise ConfigError(f"skeleton {name!r} is one of mcmr's own: choose another name")
+    if out.exists() and not force:
+        raise ConfigError(f"{out} exists (use --force to replace it)")
+    seq = OmegaConf.to_object(
+        OmegaConf.merge(OmegaConf.structured(SequenceConfig), OmegaConf.load(sequence))
+    )
+    auto = SkeletonConfig(name="auto", infer_joints=True)
+    scene = load_scene(seq, auto, data_dir)
+    skel = complete_skeleton(auto, scene)
+    opts = load_options(seq)
+    drop, ends = [], []
+    for c in seq.characters:
+        own = c.load_options(opts)
+        data = read_motion_data(locate(c.file, data_dir), own)
+        sel = character_selection(data, own, auto)
+        drop += [j for j in sel.drop if j not in drop]
+        ends += [j for j in sel.end_sites if j not in ends]
+    cfg = {
+        "defaults": ["auto", "_self_"],
+        "name": name,
+        "infer_joints": False,
+        "drop": drop,
+        "end_sites": ends,
+        "merge_coincident": True,
+        "stiffness": dict(skel.stiffness),
+        "end_effectors": list(skel.end_effectors),
+        "spine": list(skel.spine),
+        "feet": list(skel.feet),
+        "knees": list(skel.knees),
+        "elbows": list(skel.elbows),
+        "bone_class": dict(skel.bone_class),
+        "foot_contact": {"joints": list(skel.foot_contact.joints)},
+    }
+    header = (
+        f"# Inferred by `mcmr sequence add` from the files of sequence {seq.name!r} "
+        f"(mcmr/topology.py): edit it, then run with skeleton={name}.\n"
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, header + OmegaConf.to_yaml(OmegaConf.create(cfg)))
+    return out

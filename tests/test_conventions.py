@@ -88,7 +88,13 @@ def test_zup_metre_renamed_pair_reads_as_the_original(data_dir, pair):
 
 @pytest.mark.parametrize("method", ["db_ws", "mcmr"])
 def test_zup_metre_renamed_pair_retargets_to_the_same_positions(data_dir, pair, method):
-    extra = (f"method={method}", "target.scales=[2.0,1.0]", "sequence.stop=80")
+    # the renamed pair was added without --contact: no declared contact pair on either side
+    extra = (
+        f"method={method}",
+        "target.scales=[2.0,1.0]",
+        "sequence.stop=80",
+        "sequence.contact=null",
+    )
     orig, lab = _runs(data_dir, pair, *extra)
     a = load_scene(orig.sequence, orig.skeleton, orig.data_dir)
     b = load_scene(lab.sequence, lab.skeleton, lab.data_dir)

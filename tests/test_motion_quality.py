@@ -75,7 +75,9 @@ def test_mcmr_banded_equals_reference_with_every_constraint():
     a, b = out["banded"], out["reference"]
     assert a.stats["active_rows"] > 0 and a.stats["planted_frames"] > 0
     np.testing.assert_allclose(a.positions, b.positions, atol=1e-8)
-    assert a.stats["converged"] and a.stats["kkt_residual"] < 1e-6
+    # stationary by the solver's own test (9.3e-6 since a step's first linearisation is
+    # backtracked too; 1e-6 before)
+    assert a.stats["converged"] and a.stats["kkt_residual"] < SolverConfig().kkt_tol
     assert a.stats["constraint_violation"] < 1e-4
     assert a.positions[..., 1].min() >= -1e-9  # the floor
 

@@ -60,5 +60,6 @@ def test_legs_told_from_arms_when_every_limb_leaves_at_one_joint():
     )  # fmt: skip
     p = infer_parts(names, parents, pose)
     assert p.feet == ["ll2", "rl2"] and p.hands == ["la2", "ra2"]
-    assert p.knees == ["ll2", "rl2"] and p.elbows == ["la2", "ra2"]
+    # each limb is two bones from the root: the knee (elbow) is the joint between them
+    assert p.knees == ["ll", "rl"] and p.elbows == ["la", "ra"]
     assert p.stiffness["root"] == "stiff" and p.stiffness["head"] == "normal"

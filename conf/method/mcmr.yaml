@@ -15,4 +15,8 @@ collisions: true      # no capsule of one character inside another's (inequality
 slide_weight: 1000.0  # weight of the no-sliding term of planted feet
 interaction_contacts: true  # end effectors touching in the source keep their source offset
 interaction_weight: 100.0
+contact_distance: 0.13  # end effectors in contact: closer than this fraction of the span (0.27 m at 1.7 m tall)
+lift: true            # no character above its scaled source height over the floor (inequality)
+lift_margin: 0.01     # metres above the scaled source height allowed
+touch: true           # bones touching in the source may stay as close as there (no collision row)
 pin_weight: 0.1       # roots held closer to their (height-scaled) source paths than solver's 0.01

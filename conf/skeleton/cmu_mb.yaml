@@ -1,6 +1,13 @@
 # The cgspeed "MotionBuilder-friendly" CMU skeleton (31 joints + 7 end sites per file).
-# Kept: 19 joints + the head's end site = 20 solver joints per character.
+# Kept: 19 joints + the head's end site = 20 solver joints per character. Extends `auto`
+# (capsule radii, planted-foot thresholds); a file this config does not fit (its drop or
+# end_sites name joints the file lacks) gets its skeleton inferred as with skeleton=auto.
+defaults:
+  - auto
+  - _self_
+
 name: cmu_mb
+infer_joints: false
 # Dropped with their subtrees: CMU did not capture fingers and thumbs.
 drop: [LeftFingerBase, LThumb, RightFingerBase, RThumb]
 # End sites kept (as <joint>_End): the top of the head.
@@ -37,16 +44,9 @@ end_effectors: [LeftHand, RightHand, LeftToeBase, RightToeBase, Head_End]
 spine: [Hips, Spine, Spine1, Neck1, Head]
 # Joints checked for foot skating.
 feet: [LeftToeBase, RightToeBase]
-# Planted feet of the source (method=mcmr holds them on the scaled floor): heights in metres
-# above the joint's lowest height in the clip, horizontal speeds in m/s, with hysteresis
-# (mcmr/contacts.py); a stance shorter than min_frames is ignored.
+# Planted feet of the source (thresholds: auto.yaml).
 foot_contact:
   joints: [LeftFoot, LeftToeBase, RightFoot, RightToeBase]
-  height_on: 0.03
-  height_off: 0.05
-  speed_on: 0.3
-  speed_off: 0.5
-  min_frames: 3
 # Joints whose flexion (angle between the bone into and the bone out of the joint) is measured;
 # each must have exactly one child joint in the kept skeleton.
 knees: [LeftLeg, RightLeg]

@@ -35,12 +35,16 @@ class DataFile:
         size: exact size in bytes.
         sha256: the pinned SHA-256 (shared SHA256SUMS: upstream's where it was verified, else
             the reference copy's); a mismatch is an error and nothing is installed.
+        excerpt: for a file cut from a longer upstream one: (the upstream file's size in bytes,
+            the lines kept from its start, the frame count written into its ``Frames:`` line);
+            the cut file is what ``size`` and ``sha256`` pin.
     """
 
     path: str
     url: str
     size: int
     sha256: str
+    excerpt: tuple[int, int, int] | None = None
 
 
 MANIFEST: tuple[DataFile, ...] = (
@@ -105,7 +109,34 @@ MANIFEST: tuple[DataFile, ...] = (
         1787621,
         sha256="d06e823aeb985cfa9382ac54c09a0ed4cd716e34e68a90f535065974dfc7201f",
     ),
+    # The salsa couple (CMU 60_01 + 61_01): their first 420 motion rows (shared SOURCES.md 7).
+    DataFile(
+        "cmu_cgspeed_mb2010/60_01_excerpt.bvh",
+        f"{_UPSTREAM}/5d98bb6b62b4735d89ff5f53e96899de2b92d8b4/data/060/60_01.bvh",
+        321383,
+        sha256="4a9418c3f26ee49e46e63aab1d8a8c4e074e975447bd671c6eecde00294151cd",
+        excerpt=(1708036, 608, 421),
+    ),
+    DataFile(
+        "cmu_cgspeed_mb2010/61_01_excerpt.bvh",
+        f"{_UPSTREAM}/f50fdd380214418ff240056a728a34adaf7bd1b0/61/61_01.bvh",
+        321269,
+        sha256="e6c28b0593d2baa77fb7ef86266949caf141fc759744504907a3126370c7eecd",
+        excerpt=(1708520, 608, 421),
+    ),
 )
+
+
+def cut_excerpt(data: bytes, lines: int, frames: int) -> bytes:
+    """The first ``lines`` lines of a BVH file, byte for byte (any line endings), with its
+    ``Frames:`` line saying ``frames``."""
+    kept = data.splitlines(keepends=True)[:lines]
+    for i, ln in enumerate(kept):
+        if ln.lstrip().startswith(b"Frames:"):
+            end = ln[len(ln.rstrip(b"\r\n")) :]
+            kept[i] = b"Frames: %d" % frames + end
+            break
+    return b"".join(kept)
 
 
 def resolve_data_dir(explicit: str | os.PathLike | None = None) -> Path:
@@ -236,6 +267,10 @@ def fetch(
         def w(tmp: str, entry=entry, where=where) -> None:
             if source_dir is not None:
                 shutil.copyfile(where, tmp)
+            elif entry.excerpt is not None and not mirror:
+                full, lines, frames = entry.excerpt
+                _download(where, Path(tmp), timeout, full)
+                Path(tmp).write_bytes(cut_excerpt(Path(tmp).read_bytes(), lines, frames))
             else:
                 _download(where, Path(tmp), timeout, entry.size)
             _check(entry, Path(tmp), where)  # raises on a bad file: dest untouched

@@ -328,16 +328,18 @@ def paper_moves_partner(mq: pd.DataFrame) -> Claim:
 
 ACCEPTANCE = (
     # key, test, description
-    ("knee", "knee change of A within 10 deg and <= 5% of samples flexed 30 deg more"),
+    ("knee", "every scaled character's knee change within 10 deg and <= 5% of samples flexed "
+             "30 deg more (A's when nothing is scaled)"),
     ("feet", "planted feet within 2 cm of the floor target"),
     ("floor", "no joint more than 1 cm below the floor"),
-    ("lift", "the partner's lowest joint never more than 3 cm above its source's"),
-    ("partner", "the partner's mean displacement outside the interaction frames <= 5 cm"),
+    ("lift", "no character's lowest joint ever more than 3 cm above its scaled source's"),
+    ("partner", "every unscaled character's mean displacement outside the interaction <= 5 cm"),
     ("slide", "foot slide in a stance <= 1 cm or no more than the source's"),
-    ("contact", "high_five: contacts kept 1.0, hand-gap change at the contact <= 5 cm"),
-    ("capsules", "capsule penetration <= 1 cm"),
+    ("contact", "end effectors within 0.25 m in the source: distance at the closest approach "
+                "within 5 cm of the source's; the declared contact pair's gap too"),
+    ("capsules", "capsule penetration <= 1 cm beyond the source's own"),
     ("bones", "bones within 1e-6 and converged (stationarity test)"),
-)
+)  # fmt: skip
 
 
 def _accept(row: pd.Series) -> dict[str, bool]:
@@ -347,24 +349,27 @@ def _accept(row: pd.Series) -> dict[str, bool]:
         v = g(k)
         return default if v is None or (isinstance(v, float) and np.isnan(v)) else float(v)
 
-    slide = all(
-        num(f"foot_slide_c{c}") <= max(0.01, num(f"foot_slide_source_c{c}")) for c in (0, 1)
-    )
-    contact = True
-    if row["sequence"] == "high_five":
-        contact = num("contact_kept") == 1.0 and num("contact_gap_change", 1.0) <= 0.05
+    scales = [float(v) for v in str(row["scales"]).split(",")]
+    chars = range(len(scales))
+    scaled = [c for c in chars if scales[c] != 1.0] or [0]
+    unscaled = [c for c in chars if scales[c] == 1.0]
+    slide = all(num(f"foot_slide_c{c}") <= max(0.01, num(f"foot_slide_source_c{c}")) for c in chars)
+    contact = num("approach_change_max") <= 0.05 and num("contact_gap_change") <= 0.05
     return {
-        "knee": abs(num("knee_flex_change_mean_deg_c0")) <= 10
-        and num("knee_flexed30_frac_c0") <= 0.05,
+        "knee": all(
+            abs(num(f"knee_flex_change_mean_deg_c{c}")) <= 10
+            and num(f"knee_flexed30_frac_c{c}") <= 0.05
+            for c in scaled
+        ),
         "feet": all(
-            max(num(f"foot_lift_max_c{c}"), num(f"foot_sink_max_c{c}")) <= 0.02 for c in (0, 1)
+            max(num(f"foot_lift_max_c{c}"), num(f"foot_sink_max_c{c}")) <= 0.02 for c in chars
         ),
         "floor": num("floor_penetration_max") <= 0.01,
-        "lift": num("lowest_joint_lift_max_c1") <= 0.03,
-        "partner": num("disp_mean_outside_c1") <= 0.05,
+        "lift": all(num(f"lowest_joint_lift_max_c{c}") <= 0.03 for c in chars),
+        "partner": all(num(f"disp_mean_outside_c{c}") <= 0.05 for c in unscaled),
         "slide": slide,
         "contact": contact,
-        "capsules": num("penetration_max") <= 0.01,
+        "capsules": num("penetration_max") <= 0.01 + num("penetration_max_source"),
         "bones": num("bone_err_max", 1.0) <= 1e-6 and bool(g("converged")),
     }
 

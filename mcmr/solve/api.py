@@ -20,11 +20,38 @@ from mcmr.solve.problem import SceneExtras
 from mcmr.solve.result import RetargetResult
 from mcmr.solve.settings import SolverConfig
 from mcmr.solve.strategies import solve_scene, solve_windowed
+from mcmr.topology import tree_span
+
+DECLARED_SLACK = 0.05
+"""The declared contact pair is kept on the frames where it is within this (m) of its closest
+approach in the source."""
 
 
-def contact_pairs(scene: Scene, end_effectors: Sequence[str], threshold: float) -> np.ndarray:
-    """(K, 3) (frame, joint a, joint b): end effectors of different characters closer than
-    ``threshold`` (m) in the source, a < b."""
+def character_spans(scene: Scene) -> np.ndarray:
+    """(C,) each character's span in the source: its longest joint-to-joint path (metres),
+    about 1.25 standing heights (:func:`mcmr.topology.tree_span`)."""
+    out = np.zeros(scene.n_characters)
+    for c in range(scene.n_characters):
+        sl = scene.joint_slice(c)
+        parents = scene.parents[sl] - sl.start
+        parents[parents < -1] = -1
+        lengths = np.zeros(sl.stop - sl.start)
+        own = scene.bone_character == c
+        lengths[scene.bones[own, 0] - sl.start] = scene.source_lengths[own]
+        out[c] = tree_span(parents, lengths)
+    return out
+
+
+def contact_pairs(
+    scene: Scene,
+    end_effectors: Sequence[str],
+    threshold: float,
+    declared: Sequence[str] | None = None,
+) -> np.ndarray:
+    """(K, 3) (frame, joint a, joint b), a < b: end effectors of different characters closer
+    than ``threshold`` (m) in the source, and the ``declared`` pair (one joint name for each of
+    the first two characters) on the frames within :data:`DECLARED_SLACK` of its closest
+    approach, whatever that distance."""
     eff = np.flatnonzero(np.isin(np.asarray(scene.joint_names), list(end_effectors)))
     a, b = np.triu_indices(len(eff), 1)
     a, b = eff[a], eff[b]
@@ -32,7 +59,25 @@ def contact_pairs(scene: Scene, end_effectors: Sequence[str], threshold: float) 
     a, b = a[cross], b[cross]
     d = np.linalg.norm(scene.positions[:, a] - scene.positions[:, b], axis=-1)
     f, k = np.nonzero(d < threshold)
-    return np.stack([f, a[k], b[k]], axis=1).astype(np.int64)
+    out = [np.stack([f, a[k], b[k]], axis=1)]
+    if declared and len(declared) >= 2 and scene.n_characters >= 2:
+        ja, jb = (_joint_of(scene, c, name) for c, name in enumerate(declared[:2]))
+        dd = np.linalg.norm(scene.positions[:, ja] - scene.positions[:, jb], axis=-1)
+        near = np.flatnonzero(dd <= dd.min() + DECLARED_SLACK)
+        lo, hi = min(ja, jb), max(ja, jb)
+        out.append(np.stack([near, np.full(len(near), lo), np.full(len(near), hi)], axis=1))
+    pairs = np.unique(np.concatenate(out).astype(np.int64), axis=0)
+    return pairs.reshape(-1, 3)
+
+
+def _joint_of(scene: Scene, c: int, name: str) -> int:
+    sl = scene.joint_slice(c)
+    hit = [j for j in range(sl.start, sl.stop) if scene.joint_names[j] == name]
+    if not hit:
+        raise ConfigError(
+            f"sequence.contact: no joint {name!r} in character {scene.characters[c].name!r}"
+        )
+    return hit[0]
 
 
 def scene_extras(
@@ -41,9 +86,13 @@ def scene_extras(
     foot_contact: FootContactSpec | None = None,
     capsule_radius: np.ndarray | None = None,
     end_effectors: Sequence[str] = (),
-    contact_threshold: float = 0.2,
+    contact_threshold: float | None = None,
+    contact: Sequence[str] | None = None,
 ) -> SceneExtras:
     """The planted source feet, capsule radii and source contacts that ``method``'s parts need.
+
+    ``contact_threshold``: metres (None: ``method.contact_distance`` times the characters'
+    mean span); ``contact``: the declared pair (:func:`contact_pairs`).
 
     Raises ConfigError when the method needs what the skeleton config does not give.
     """
@@ -64,7 +113,7 @@ def scene_extras(
     if method.collisions and capsule_radius is None:
         raise ConfigError(
             f"method {method.name!r} keeps characters apart (method.collisions) but no capsule "
-            f"radius is given for the bones (skeleton.bone_class and metrics.capsule_radius)"
+            f"radius is given for the bones (skeleton.bone_class and skeleton.capsule_radius)"
         )
     pairs = None
     if method.interaction_contacts:
@@ -73,7 +122,9 @@ def scene_extras(
                 f"method {method.name!r} keeps contacts (method.interaction_contacts) but "
                 f"skeleton.end_effectors is empty"
             )
-        pairs = contact_pairs(scene, end_effectors, contact_threshold)
+        if contact_threshold is None:
+            contact_threshold = method.contact_distance * float(character_spans(scene).mean())
+        pairs = contact_pairs(scene, end_effectors, contact_threshold, contact)
     return SceneExtras(planted, capsule_radius if method.collisions else None, pairs)
 
 
@@ -89,7 +140,8 @@ def retarget(
     foot_contact: FootContactSpec | None = None,
     capsule_radius: np.ndarray | None = None,
     end_effectors: Sequence[str] = (),
-    contact_threshold: float = 0.2,
+    contact_threshold: float | None = None,
+    contact: Sequence[str] | None = None,
 ) -> RetargetResult:
     """Retarget ``scene`` to the target bone ``lengths`` (B,) with ``method``.
 
@@ -101,8 +153,10 @@ def retarget(
             (otherwise return the result with ``stats['converged'] = False``).
         foot_contact: which joints are feet and the planted thresholds (``method.contacts``).
         capsule_radius: (B,) bone capsule radii at scale 1, metres (``method.collisions``).
-        end_effectors, contact_threshold: joints whose source contacts between characters
-            (closer than the threshold, m) are kept (``method.interaction_contacts``).
+        end_effectors, contact_threshold, contact: joints whose source contacts between
+            characters (closer than the threshold, m; None: ``method.contact_distance`` of the
+            characters' span) are kept, and the declared pair ``contact`` near its closest
+            approach (``method.interaction_contacts``; :func:`scene_extras`).
 
     Raises:
         SolverError: singular system or divergence. ConvergenceError: see above.
@@ -117,7 +171,7 @@ def retarget(
         return scmr_retarget(scene, lengths, floor_height)
     n, m = scene.n_frames, scene.n_joints
     extras = scene_extras(
-        scene, method, foot_contact, capsule_radius, end_effectors, contact_threshold
+        scene, method, foot_contact, capsule_radius, end_effectors, contact_threshold, contact
     )
 
     t0 = time.perf_counter()

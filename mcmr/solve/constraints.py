@@ -162,6 +162,61 @@ class FloorConstraint(Constraint):
         return float(max(0.0, (self.floor - x[..., UP_AXIS]).max()))
 
 
+class LiftConstraint(Constraint):
+    """No character rises above its scaled source height over the floor: on every frame, the
+    joint of each character that is lowest in the source stays at most ``margin`` above its
+    source height scaled about the floor with the character (the step's factor):
+    ``y <= max(floor + s_c (y_src - floor), floor) + margin``, rows for the active (frame,
+    character) pairs (active set as for the floor). A bound on the lowest source joint bounds
+    the lowest output joint: ``min_j y_j <= y_{j*}``. Planted joints (held by their contact
+    row) are left out."""
+
+    name = "lift"
+
+    def __init__(self, scene: Scene, floor: float, margin: float, skip: np.ndarray | None) -> None:
+        y = scene.positions[..., UP_AXIS]  # (n, m)
+        f_all, j_all = [], []
+        for c in range(scene.n_characters):
+            sl = scene.joint_slice(c)
+            low = sl.start + np.argmin(y[:, sl], axis=1)
+            f_all.append(np.arange(scene.n_frames))
+            j_all.append(low)
+        f, j = np.concatenate(f_all), np.concatenate(j_all)
+        if skip is not None:
+            keep = ~skip[f, j]
+            f, j = f[keep], j[keep]
+        self.f, self.j = f, j
+        self.src_h = y[f, j]
+        self.char = scene.character[j]
+        self.floor, self.margin, self.m = floor, margin, scene.n_joints
+        self.active = np.zeros(len(f), dtype=bool)
+        self._last = np.zeros(0, np.int64)
+
+    def bounds(self, ctx: StepContext) -> np.ndarray:
+        return planted_height(self.src_h, self.char, self.floor, ctx.scale) + self.margin
+
+    def rows(self, x, ctx):
+        h = self.bounds(ctx)
+        self.active |= x[self.f, self.j, UP_AXIS] > h + 1e-9
+        on = np.flatnonzero(self.active)
+        self._last = on
+        return RowBlock(self.f[on], _unit_rows(self.m, self.j[on], UP_AXIS), h[on])
+
+    def release(self, lam):
+        # the row holds the joint down while lam > 0 (the energy would lift it)
+        self.active[self._last[lam < -RELEASE_EPS]] = False
+
+    def violation(self, x, ctx):
+        if not len(self.f):
+            return 0.0
+        return float(max(0.0, (x[self.f, self.j, UP_AXIS] - self.bounds(ctx)).max()))
+
+
+TOUCH_MIN = 0.005
+"""A touching bone pair whose axes come closer than this (m) in the source gets no row (its
+normal is undefined there)."""
+
+
 class CollisionConstraint(Constraint):
     """Capsules (one per bone, radius scaled with its character) of different characters do
     not overlap: ``n . (p - q) >= r_a + r_b`` at the closest points p, q of the two axes, with
@@ -171,7 +226,8 @@ class CollisionConstraint(Constraint):
     name = "collisions"
     couples_characters = True
 
-    def __init__(self, scene: Scene, radius: np.ndarray) -> None:
+    def __init__(self, scene: Scene, radius: np.ndarray, touch: bool = False) -> None:
+        self.source, self.touch = scene.positions, touch
         bc = scene.bone_character
         self.ia, self.ib = np.nonzero(bc[:, None] < bc[None, :])  # bone pairs across characters
         self.bones, self.radius, self.bc = scene.bones, radius, bc
@@ -197,14 +253,21 @@ class CollisionConstraint(Constraint):
         ia, ib = self.ia[k], self.ib[k]
         ends = j0[f, ia], j1[f, ia], j0[f, ib], j1[f, ib]
         s, t, d = segment_closest(*ends)
-        return f, k, ends, s, t, d, r[ia] + r[ib]
+        rr = r[ia] + r[ib]
+        if self.touch:  # as close as the axes are in the source, where that is closer
+            v = self.source
+            src_ends = v[f, b[ia, 0]], v[f, b[ia, 1]], v[f, b[ib, 0]], v[f, b[ib, 1]]
+            d_src = segment_closest(*src_ends)[2]
+            rr = np.minimum(rr, d_src)
+            rr = np.where(rr < TOUCH_MIN, -np.inf, rr)  # touching axes: no row
+        return f, k, ends, s, t, d, rr
 
     def rows(self, x, ctx):
         if not len(self.ia):
             return RowBlock.empty(self.m)
         f, k, (a0, a1, b0, b1), s, t, d, rr = self._geometry(x, ctx)
         self.active[f[d < rr], k[d < rr]] = True
-        on = self.active[f, k]
+        on = self.active[f, k] & np.isfinite(rr)
         f, k, a0, a1, b0, b1, s, t, rr = (v[on] for v in (f, k, a0, a1, b0, b1, s, t, rr))
         self._last = (f, k)
         if not len(f):

@@ -24,7 +24,7 @@ from mcmr.solve.result import Solution
 from mcmr.solve.settings import DIVERGENCE_ERR, SolverConfig, resolve_kind
 from mcmr.solve.terms import StepContext
 from mcmr.solvers import make_solver
-from mcmr.solvers.frames import row_space_bases
+from mcmr.solvers.frames import independent_rows, row_space_bases
 
 log = logging.getLogger("mcmr")
 
@@ -42,7 +42,8 @@ def kkt_residual(problem: Problem, x: np.ndarray, c: np.ndarray, ctx: StepContex
     Qx = problem.Q @ xf
     g = (Qx - c).reshape(n, 3 * m)
     extra, _ = stack_rows(n, m, [con.rows(x, ctx) for con in problem.constraints])
-    Y = row_space_bases(linearise_bones(x, sc.bones, ctx.lengths), extra)
+    lin = linearise_bones(x, sc.bones, ctx.lengths)
+    Y = row_space_bases(lin, independent_rows(lin, extra)[0])
     r = g - np.einsum("nij,nj->ni", Y, np.einsum("nij,ni->nj", Y, g))
     return float(np.linalg.norm(r) / max(np.linalg.norm(c), np.linalg.norm(Qx), 1e-300))
 
@@ -99,19 +100,27 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
         c = problem.rhs(ctx, x)
         budget = cfg.max_iter if ctx.last else cfg.iters_per_step
         prev = float("inf")
+        # a step's first linearisation must not leave the bones worse than not moving at all
+        start = float(relative_bone_error(x, sc.bones, ctx.lengths).max())
         for _ in range(budget):
             blocks = [con.rows(x, ctx) for con in problem.constraints]
             extra, where = stack_rows(n, m, blocks)
+            lin = linearise_bones(x, sc.bones, ctx.lengths)
+            kept, keep = independent_rows(lin, extra)  # dependent rows dropped, never an error
             rtol = _inner_rtol(cfg, ctx.last, prev)
-            sol = linear.solve(c, linearise_bones(x, sc.bones, ctx.lengths), extra, rtol)
+            sol = linear.solve(c, lin, kept, rtol)
+            lam = np.zeros(keep.shape)
+            f, e = np.nonzero(keep)
+            lam[f, e] = sol.lam_extra[f, np.cumsum(keep, axis=1)[f, e] - 1]
             for con, (f, e) in zip(problem.constraints, where, strict=True):
-                con.release(sol.lam_extra[f, e])
+                con.release(lam[f, e])
             rows = extra.total
             xn = sol.x.reshape(n, m, 3)
             iters += 1
             err = float(relative_bone_error(xn, sc.bones, ctx.lengths).max())
-            if cfg.backtrack and err > prev:
-                xn, err = _backtrack(x, xn, err, prev, sc.bones, ctx.lengths)
+            if cfg.backtrack and err > min(prev, max(start, cfg.tol)):
+                ref = prev if np.isfinite(prev) else max(start, cfg.tol)
+                xn, err = _backtrack(x, xn, err, ref, sc.bones, ctx.lengths)
             x, prev = xn, err
             if not np.isfinite(err) or err > DIVERGENCE_ERR:
                 raise SolverError(

@@ -20,6 +20,7 @@ from mcmr.solve.constraints import (
     Constraint,
     ContactConstraint,
     FloorConstraint,
+    LiftConstraint,
 )
 from mcmr.solve.settings import SolverConfig
 from mcmr.solve.terms import (
@@ -149,7 +150,9 @@ def build_problem(
         terms.append(InteractionTerm(scene, extras.contact_pairs, method.interaction_weight))
     if method.floor:
         constraints.append(FloorConstraint(scene.n_frames, scene.n_joints, floor_height, planted))
+    if method.lift:
+        constraints.append(LiftConstraint(scene, floor_height, method.lift_margin, planted))
     if _collisions_on(method, extras, scene.n_characters):
-        constraints.append(CollisionConstraint(scene, extras.radius))
+        constraints.append(CollisionConstraint(scene, extras.radius, method.touch))
     Q, _ = assemble([t.quad for t in terms])
     return Problem(scene, np.asarray(lengths, float), terms, constraints, Q, floor_height)

@@ -69,3 +69,49 @@ def row_space_bases(lin: BoneLinearisation, extra: FrameRows | None = None) -> n
         H = np.concatenate([Hb[fr], extra.A[fr, :e]], axis=1)
         Y[fr, :, : B + e] = np.linalg.qr(np.swapaxes(H, 1, 2), mode="reduced")[0]
     return Y
+
+
+DEPENDENT_TOL = 1e-6
+"""An extra row whose part outside the span of its frame's bone rows and earlier extra rows is
+smaller than this fraction of its norm is dependent on them, and dropped."""
+
+
+def independent_rows(
+    lin: BoneLinearisation, extra: FrameRows, tol: float = DEPENDENT_TOL
+) -> tuple[FrameRows, np.ndarray]:
+    """``extra`` without the rows that depend on their frame's bone rows and earlier rows (a
+    floor row and a contact row on one joint, the collision rows of adjacent bones, a
+    collision row along a planted joint's vertical): they add nothing when consistent and
+    cannot be met when not, and they make the per-frame systems singular. Rows keep their
+    order (earlier rows win: contacts, then floor, lift, collisions).
+
+    Returns the kept rows and ``keep`` (n, E): True for the slots of ``extra`` kept; a kept
+    slot's row is in the new rows at its rank among the frame's kept slots.
+    """
+    n, E, s = extra.A.shape
+    used = extra.mask()
+    keep = used.copy()
+    frames = np.flatnonzero(extra.count > 0)
+    if not len(frames):
+        return extra, keep
+    Hb = lin.frame_blocks()[frames]  # (F, B, s)
+    Qb = np.linalg.qr(np.swapaxes(Hb, 1, 2), mode="reduced")[0]  # (F, s, B)
+    A = extra.A[frames]
+    P = A - np.einsum("fsb,feb->fes", Qb, np.einsum("fes,fsb->feb", A, Qb))
+    norm = np.linalg.norm(A, axis=2)
+    basis = np.zeros((len(frames), E, s))
+    for e in range(E):
+        b = basis[:, :e]
+        v = P[:, e] - np.einsum("fks,fk->fs", b, np.einsum("fks,fs->fk", b, P[:, e]))
+        r = np.linalg.norm(v, axis=1)
+        ok = used[frames, e] & (r > tol * np.maximum(norm[:, e], 1e-300))
+        keep[frames, e] = ok
+        basis[ok, e] = v[ok] / r[ok, None]
+    if keep.sum() == used.sum():
+        return extra, keep
+    count = keep.sum(axis=1)
+    A2, r2 = np.zeros((n, int(count.max(initial=0)), s)), np.zeros((n, int(count.max(initial=0))))
+    f, e = np.nonzero(keep)
+    slot = np.cumsum(keep, axis=1)[f, e] - 1
+    A2[f, slot], r2[f, slot] = extra.A[f, e], extra.r[f, e]
+    return FrameRows(A2, r2, count.astype(np.int64)), keep

@@ -1,0 +1,9 @@
+# @package _global_
+# Stress variant (experiment=stress): A at 0.5x as a 27-joint lab rig (four spine joints, finger ends), Z-up metres, 30 fps
+target:
+  scales: [0.5, 1.0]
+sequence:
+  fps: 30
+  variant:
+    rig: lab_like
+    z_up_metres: true

@@ -1,0 +1,169 @@
+"""mcmr on captures it was not built on: any rig with no skeleton config, dependent rows
+dropped, touch that is not penetration, everyone on the ground, contacts declared or detected,
+and a method that the metrics never steer."""
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mcmr.compose import compose_run_config
+from mcmr.energy import FrameRows, linearise_bones
+from mcmr.metrics import MetricsSpec, Skeletons, approach_metrics
+from mcmr.pipeline import complete_skeleton, load_scene, quality_metrics, solve
+from mcmr.report.summary import _accept
+from mcmr.solvers.frames import independent_rows
+from tests.helpers import two_sticks
+
+SHORT = ["sequence.stop=80", "solver.morph_steps=5"]
+
+
+@pytest.fixture(autouse=True)
+def _cache(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv("MCMR_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "mcmr_cache"))
+
+
+def _run(data_dir, *over):
+    run = compose_run_config(f"data_dir={data_dir}", *over)
+    scene = load_scene(run.sequence, run.skeleton, run.data_dir)
+    return run, scene
+
+
+@pytest.mark.parametrize("seq", ["high_five", "threat"])
+def test_skeleton_auto_on_cmu_files_is_cmu_mb(data_dir, seq):
+    run, scene = _run(data_dir, f"sequence={seq}")
+    auto, ascene = _run(data_dir, f"sequence={seq}", "skeleton=auto")
+    assert ascene.joint_names == scene.joint_names
+    np.testing.assert_array_equal(ascene.positions, scene.positions)
+    got, want = complete_skeleton(auto.skeleton, ascene), run.skeleton
+    assert got.stiffness == dict(want.stiffness) and got.bone_class == dict(want.bone_class)
+    for key in ("spine", "feet", "end_effectors", "knees", "elbows"):
+        assert list(getattr(got, key)) == list(getattr(want, key)), key
+
+
+@pytest.mark.parametrize(
+    "variant, joints, knees, elbows, feet, absent",
+    [
+        ("smpl2", 18, ["lknee", "rknee"], ["lelbow", "relbow"], ["ltoe", "rtoe"], "Head_End"),
+        ("lab2", 23, ["LeftLeg", "RightLeg"], ["LeftForeArm", "RightForeArm"],
+         ["LeftToeBase", "RightToeBase"], "LeftHandThumb1"),
+    ],
+)  # fmt: skip
+def test_other_rigs_need_no_skeleton_config(data_dir, variant, joints, knees, elbows, feet, absent):
+    """A's file rewritten as another lab's rig (Z-up metres, 30 fps) is read with the default
+    skeleton config, which does not fit it: its joints and body parts are inferred."""
+    run, scene = _run(data_dir, "sequence=high_five", f"+variant={variant}")
+    a = scene.characters[0].motion.skeleton
+    # zero offsets merged (SMPL-like: lowerback, lowerneck, clavicles; lab: Spine, Spine3), thumbs
+    # (3 cm) dropped, hand ends (9 cm) kept
+    assert a.n_joints == joints and absent not in a.names
+    assert scene.fps == 30
+    skel = complete_skeleton(run.skeleton, scene)
+    for name in knees:
+        assert skel.stiffness[name] == "loose" and name in skel.knees
+    for name in elbows:
+        assert skel.stiffness[name] == "loose" and name in skel.elbows
+    assert set(feet) <= set(skel.feet)
+    # the Z-up metre file gives the same motion as the CMU original at the shared joints
+    ref, rscene = _run(data_dir, "sequence=high_five", "sequence.fps=30")
+    if variant == "smpl2":
+        pairs = {"lknee": "LeftLeg", "rwrist": "RightHand", "upperneck": "Neck1"}
+        for new, old in pairs.items():
+            i = rscene.characters[0].motion.skeleton.index(old)
+            np.testing.assert_allclose(
+                scene.positions[:, a.index(new)], rscene.positions[:, i], atol=1e-6
+            )
+
+
+def test_lab_rig_retargets_and_keeps_the_motion(data_dir):
+    run, scene = _run(data_dir, "sequence=high_five", "+variant=lab2", "method=mcmr")
+    result, lengths = solve(run, scene)
+    q = quality_metrics(run, scene, result, lengths)
+    assert result.stats["bone_err_max"] < 1e-6 and result.stats["converged"]
+    assert q["lowest_joint_lift_max_c1"] <= 0.03 and q["floor_penetration_max"] <= 0.01
+    assert abs(q["knee_flex_change_mean_deg_c0"]) <= 10
+
+
+def test_lift_keeps_the_partner_on_the_ground(data_dir):
+    """The paper's DB-WS drags the unscaled partner up with the giant; with the lift bound
+    switched on (nothing else of mcmr's) its lowest joint stays within the margin of its
+    source height on every frame."""
+    over = ["sequence=high_five", "method=db_ws", "target.scales=[2.0,1.0]"]
+    run, scene = _run(data_dir, *over)
+    off, L = solve(run, scene)
+    on_run = dataclasses.replace(run, method=dataclasses.replace(run.method, lift=True))
+    on, _ = solve(on_run, scene)
+    lift_off = quality_metrics(run, scene, off, L)["lowest_joint_lift_max_c1"]
+    lift_on = quality_metrics(on_run, scene, on, L)["lowest_joint_lift_max_c1"]
+    assert lift_off > 0.1
+    assert lift_on <= run.method.lift_margin + 1e-4
+    assert on.stats["bone_err_max"] < 1e-6
+
+
+def test_metrics_never_steer_the_method(data_dir):
+    over = ["sequence=high_five", "method=mcmr", "target.scales=[2.0,1.0]", *SHORT]
+    run, scene = _run(data_dir, *over)
+    other, _ = _run(
+        data_dir, *over, "metrics.contact_threshold=0.05", "metrics.interaction_threshold=0.1",
+        "+metrics.capsule_radius={forearm: 0.2, torso: 0.3}", "metrics.approach_threshold=0.5",
+    )  # fmt: skip
+    a, _ = solve(run, scene)
+    b, _ = solve(other, scene)
+    np.testing.assert_array_equal(a.positions, b.positions)
+
+
+def test_declared_contact_kept_whatever_its_distance(data_dir):
+    """The handshake's hands are 0.38 m apart at their closest (no fingers in the CMU data):
+    above any detection threshold, yet the declared pair keeps its source gap."""
+    over = ["sequence=handshake", "method=mcmr", "target.scales=[2.0,1.0]",
+            "sequence.contact_threshold=0.05", "solver.morph_steps=5"]  # fmt: skip
+    run, scene = _run(data_dir, *over)
+    result, L = solve(run, scene)
+    q = quality_metrics(run, scene, result, L)
+    assert q["contact_gap_source"] > 0.3
+    assert q["contact_gap_change"] <= 0.05
+
+
+def test_dependent_rows_are_dropped_not_an_error():
+    scene = two_sticks(n=3)
+    x = scene.positions
+    lin = linearise_bones(x, scene.bones, scene.source_lengths)
+    m = scene.n_joints
+    row = np.zeros(3 * m)
+    row[3 * 2 + 1] = 1.0  # y of joint 2
+    bone = lin.frame_blocks()[1, 0]  # a bone row itself
+    A = np.zeros((3, 3, 3 * m))
+    A[1, 0], A[1, 1], A[1, 2] = row, 2 * row, bone  # a duplicate (inconsistent) and a bone row
+    A[2, 0] = row
+    r = np.array([[0, 0, 0], [0.1, 0.5, 0.3], [0.2, 0, 0]])
+    extra = FrameRows(A, r, np.array([0, 3, 1]))
+    kept, keep = independent_rows(lin, extra)
+    np.testing.assert_array_equal(keep, [[0, 0, 0], [1, 0, 0], [1, 0, 0]])
+    np.testing.assert_array_equal(kept.count, [0, 1, 1])
+    np.testing.assert_allclose(kept.r[:, 0], [0, 0.1, 0.2])
+
+
+def test_approach_metric_known_answer():
+    names = ("a0", "a1", "b0", "b1")
+    sk = Skeletons(names, np.array([-1, 0, -1, 2]), np.array([0, 0, 1, 1]))
+    src = np.zeros((3, 4, 3))
+    src[:, 1, 0] = [0.0, 0.1, 0.2]  # a1 at x; b1 fixed at x = 0.3: closest at frame 2 (0.1 m)
+    src[:, 3, 0] = 0.3
+    src[:, 2, 0] = 1.0
+    out = src.copy()
+    out[2, 3, 0] = 0.34  # 4 cm further apart at the closest approach
+    spec = MetricsSpec(end_effectors=("a1", "b1"), approach_threshold=0.25)
+    res = approach_metrics(out, src, sk, spec)
+    assert res["approach_pairs"] == 1
+    assert res["approach_change_max"] == pytest.approx(0.04)
+
+
+def test_acceptance_reads_every_character():
+    row = {"scales": "1,2", "knee_flex_change_mean_deg_c1": 20.0, "converged": True,
+           "bone_err_max": 1e-8, "disp_mean_outside_c0": 0.01}  # fmt: skip
+    a = _accept(pd.Series(row))
+    assert not a["knee"]  # B is the scaled one here
+    assert a["partner"]
+    row["disp_mean_outside_c0"] = 0.09
+    assert not _accept(pd.Series(row))["partner"]
