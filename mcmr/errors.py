@@ -46,6 +46,11 @@ class LinearSolveError(SolverError):
     factorise, an iteration that does not converge); another solver may."""
 
 
+class DependentRowsError(LinearSolveError):
+    """A frame's constraint rows are (nearly) linearly dependent: the optimiser drops the
+    dependent ones (:func:`mcmr.solvers.frames.independent_rows`) and solves again."""
+
+
 class ConvergenceError(SolverError):
     """The outer iteration did not reach the bone-length tolerance; carries the diagnostics."""
 

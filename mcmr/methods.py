@@ -48,6 +48,14 @@ class Method:
         touch: bone pairs of different characters may come as close as their axes are in the
             source (touching hands, a body on a back), where that is closer than their capsule
             radii (``collisions``): touch is not penetration.
+        anchor_weight, anchor_distance: an unscaled character away from every other one stays
+            its source: each joint pulled to its source position with this weight (m^-2, as
+            the deformation term), ramped from 0 where the character comes within
+            ``anchor_distance[0]`` (m) of another one in the source to the full weight beyond
+            ``anchor_distance[1]`` (:class:`mcmr.solve.terms.AnchorTerm`; 0: off).
+        curvature_after: a final step not converged after this many linearisations goes on
+            with SQP steps: the bones' curvature (their multipliers, clipped at zero) added to
+            the energy, solved by the exact banded solver (None: never; the paper's iteration).
     """
 
     name: str = "db_ws"
@@ -67,6 +75,9 @@ class Method:
     lift: bool = False
     lift_margin: float = 0.01
     touch: bool = False
+    curvature_after: int | None = None
+    anchor_weight: float = 0.0
+    anchor_distance: tuple[float, float] = (0.3, 0.8)
 
     def __post_init__(self) -> None:
         if self.mesh not in (*MESH_KINDS, "none"):
@@ -81,9 +92,22 @@ class Method:
             raise ConfigError(
                 f"method.cross_scale must be one of {CROSS_SCALES}, got {self.cross_scale!r}"
             )
+        if self.curvature_after is not None and not (0 <= self.curvature_after < 10**6):
+            raise ConfigError(
+                f"method.curvature_after must be null or >= 0, got {self.curvature_after!r}"
+            )
         if self.pin_weight is not None and not (0 < self.pin_weight < float("inf")):
             raise ConfigError(f"method.pin_weight must be null or > 0, got {self.pin_weight!r}")
-        for key in ("slide_weight", "interaction_weight", "contact_distance", "lift_margin"):
+        near, far = (float(v) for v in self.anchor_distance)
+        if not (0 <= near < far < 100):
+            raise ConfigError(
+                f"method.anchor_distance must be [near, far] metres with 0 <= near < far, got "
+                f"{list(self.anchor_distance)}"
+            )
+        self.anchor_distance = (near, far)
+        for key in (
+            "slide_weight", "interaction_weight", "contact_distance", "lift_margin", "anchor_weight"
+        ):  # fmt: skip
             v = getattr(self, key)
             if not (v >= 0 and v < float("inf")):
                 raise ConfigError(f"method.{key} must be a number >= 0, got {v!r}")
@@ -99,24 +123,53 @@ class Method:
         return self.laplacian == "paper" and not any(own)
 
 
-METHODS: dict[str, Method] = {
-    m.name: m
-    for m in (
-        Method("srp_wos", "delaunay", False, "SRP-WOS"),
-        Method("srp_ws", "delaunay", True, "SRP-WS"),
-        Method("db_wos", "knn", False, "DB-WOS"),
-        Method("db_ws", "knn", True, "DB-WS"),
-        Method("scmr", "none", False, "SCMR"),
-        Method(
-            "mcmr", "knn", True, "MCMR", "scaled_previous", "one", True, True, True, 1000.0, True
-        ),
-    )
-}
 MESH_METHODS = ("srp_wos", "srp_ws", "db_wos", "db_ws")
+METHODS = (*MESH_METHODS, "scmr", "mcmr")
+"""The paper's four methods, its baseline and mcmr's (each ``conf/method/<name>.yaml``; the
+ablations there extend them)."""
+
+
+def _method_node(name: str, seen: tuple[str, ...] = ()) -> tuple[dict, str | None]:
+    """``conf/method/<name>.yaml`` merged over the method files its defaults list names, and
+    the stiffness config its defaults list selects (``override /stiffness...: X``), if any."""
+    from omegaconf import OmegaConf
+
+    from mcmr.compose import conf_dir
+
+    path = conf_dir() / "method" / f"{name}.yaml"
+    if not path.is_file() or name in seen:
+        known = sorted(p.stem for p in (conf_dir() / "method").glob("*.yaml"))
+        raise ConfigError(f"method.name must be one of {known}, got {name!r}")
+    node = OmegaConf.to_container(OmegaConf.load(path))
+    merged: dict = {}
+    stiffness = None
+    for entry in node.pop("defaults", []) or []:
+        if isinstance(entry, str) and entry != "_self_":
+            base, base_stiffness = _method_node(entry, (*seen, name))
+            merged.update(base)
+            stiffness = base_stiffness or stiffness
+        elif isinstance(entry, dict):
+            for key, value in entry.items():
+                if "/stiffness" in key:
+                    stiffness = value
+    merged.update(node)
+    return merged, stiffness
 
 
 def get_method(name: str) -> Method:
-    try:
-        return METHODS[name]
-    except KeyError:
-        raise ConfigError(f"method.name must be one of {sorted(METHODS)}, got {name!r}") from None
+    """The method ``conf/method/<name>.yaml`` describes (its defaults list followed): the same
+    settings ``mcmr run method=<name>`` uses (tested)."""
+    fields, _ = _method_node(name)
+    return Method(**fields)
+
+
+def method_stiffness(name: str) -> dict:
+    """The stiffness class weights ``method=<name>`` runs with: the stiffness config its
+    defaults list selects, else the run's default (``conf/stiffness/paper.yaml``)."""
+    from omegaconf import OmegaConf
+
+    from mcmr.compose import conf_dir
+
+    _, choice = _method_node(name)
+    path = conf_dir() / "stiffness" / f"{choice or 'paper'}.yaml"
+    return dict(OmegaConf.to_container(OmegaConf.load(path))["weights"])

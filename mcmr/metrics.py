@@ -534,17 +534,36 @@ def capsule_radii(
     return np.asarray(out)
 
 
-def penetration_metrics(pos: np.ndarray, sk: Skeletons, spec: MetricsSpec) -> tuple[float, float]:
+def penetration_metrics(
+    pos: np.ndarray,
+    sk: Skeletons,
+    spec: MetricsSpec,
+    scale: np.ndarray | None = None,
+    src: np.ndarray | None = None,
+) -> tuple[float, float]:
     """(deepest capsule overlap between bones of different characters (m), fraction of frames
-    deeper than ``spec.penetration_depth``)."""
+    deeper than ``spec.penetration_depth``); capsule radii times each character's size factor
+    ``scale`` (C,; None: 1), as the bodies are scaled. With the source ``src``: the overlap
+    beyond the source's own closeness (touch is not penetration): a pair whose axes are closer
+    in the source than their radii may come as close as there, ``depth = min(r_a + r_b,
+    d_src) - d``."""
     b = sk.bones
     radius = capsule_radii(sk.joint_names, b, spec.bone_class, spec.radius)
     bc = sk.character[b[:, 0]]
+    if scale is not None:
+        radius = radius * np.asarray(scale)[bc]
     ia, ib = np.nonzero(bc[:, None] < bc[None, :])
     if len(ia) == 0:
         return 0.0, 0.0
     d = segment_distances(pos[:, b[ia, 0]], pos[:, b[ia, 1]], pos[:, b[ib, 0]], pos[:, b[ib, 1]])
-    depth = radius[ia] + radius[ib] - d
+    allowed = radius[ia] + radius[ib]
+    if src is not None:
+        v = src
+        allowed = np.minimum(
+            allowed,
+            segment_distances(v[:, b[ia, 0]], v[:, b[ia, 1]], v[:, b[ib, 0]], v[:, b[ib, 1]]),
+        )
+    depth = allowed - d
     per_frame = depth.max(axis=1)
     return float(max(per_frame.max(), 0.0)), float((per_frame > spec.penetration_depth).mean())
 
@@ -578,7 +597,7 @@ def compute_metrics(
     interacting = interaction_frames(src, skeletons, spec.interaction_threshold)
     res.update(displacement_metrics(out, ref, skeletons, interacting))
     if spec.radius:
-        pm, pf = penetration_metrics(out, skeletons, spec)
+        pm, pf = penetration_metrics(out, skeletons, spec, scale, src)
         pms, pfs = penetration_metrics(src, skeletons, spec)
         res.update(
             penetration_max=pm,

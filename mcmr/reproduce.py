@@ -16,11 +16,17 @@ import pandas as pd
 from mcmr.io.atomic import atomic_write_text, write_json
 from mcmr.provenance import header_lines, provenance
 from mcmr.report.build import jobs_blas_of, write_report
+from mcmr.report.stress import per_variant, stress_claim, stress_table
 from mcmr.report.summary import acceptance_table, claims, motion_claims, summary_markdown
 from mcmr.report.tables import table_1a, table_1b, table_1c, to_markdown
 from mcmr.sweep import run_sweep
 
-EXPERIMENTS = ("paper_table1", "scale_sweep", "neighbor_sweep", "frames_sweep", "motion_quality")
+EXPERIMENTS = (
+    "paper_table1", "scale_sweep", "neighbor_sweep", "frames_sweep", "motion_quality", "stress",
+)  # fmt: skip
+COMPANIONS = {"stress": ("stress_trio",)}
+"""Sweeps run with an experiment and reported with it (the trio has three characters, so it
+cannot be crossed with the two-person variants)."""
 
 
 def reproduce(
@@ -41,11 +47,15 @@ def reproduce(
     done = {}
     for exp in experiments:
         s = run_sweep([f"experiment={exp}", *extra_overrides], work / exp, not fresh, exp)
+        for extra in COMPANIONS.get(exp, ()):
+            t = run_sweep([f"experiment={extra}", *extra_overrides], work / extra, not fresh, extra)
+            s.ok, s.failed, s.skipped = s.ok + t.ok, s.failed + t.failed, s.skipped + t.skipped
         done[exp] = s
     elapsed_runs = time.perf_counter() - t0
     reports = {}
     for exp in experiments:
-        reports[exp] = write_report([work / exp], out / exp, command)
+        dirs = [work / exp, *(work / e for e in COMPANIONS.get(exp, ()))]
+        reports[exp] = write_report(dirs, out / exp, command)
     frames = pd.concat([reports[e]["frame"] for e in experiments], ignore_index=True)
     prov = provenance(command, jobs_blas_of(frames))
     header = header_lines(prov)
@@ -76,6 +86,14 @@ def reproduce(
                 "## Motion quality: acceptance tests per job "
                 "([motion_quality/acceptance.md](motion_quality/acceptance.md))\n\n"
                 + to_markdown(acc)
+            )
+    if "stress" in experiments:
+        st = stress_table(reports["stress"]["frame"])
+        cl = cl + [stress_claim(st)]
+        if not st.empty:
+            sections.append(
+                "## Stress corpus: mcmr on captures it was not built on "
+                "([stress/stress.md](stress/stress.md))\n\n" + to_markdown(per_variant(st))
             )
     elapsed = time.perf_counter() - t0
     jobs = "\n".join(

@@ -8,11 +8,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mcmr.compose import compose_run_config
+from mcmr.compose import compose_run_config, conf_dir
 from mcmr.energy import FrameRows, linearise_bones
-from mcmr.metrics import MetricsSpec, Skeletons, approach_metrics
+from mcmr.methods import get_method, method_stiffness
+from mcmr.metrics import MetricsSpec, Skeletons, approach_metrics, penetration_metrics
 from mcmr.pipeline import complete_skeleton, load_scene, quality_metrics, solve
 from mcmr.report.summary import _accept
+from mcmr.solve import SolverConfig
 from mcmr.solvers.frames import independent_rows
 from tests.helpers import two_sticks
 
@@ -167,3 +169,112 @@ def test_acceptance_reads_every_character():
     assert a["partner"]
     row["disp_mean_outside_c0"] = 0.09
     assert not _accept(pd.Series(row))["partner"]
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (conf_dir() / "method").glob("*.yaml")))
+def test_library_method_is_the_command_lines(name):
+    run = compose_run_config(f"method={name}")
+    assert get_method(name) == run.method
+    assert method_stiffness(name) == dict(run.stiffness.weights)
+
+
+def test_library_solver_default_is_the_command_lines():
+    assert SolverConfig() == compose_run_config().solver
+
+
+def test_sqp_step_solves_the_kkt_system_with_the_bones_curvature():
+    """The banded solver with the bones' curvature gives the exact solution of
+    [Q + C, H^T; H, 0] (a dense solve), C built bone by bone."""
+    import scipy.sparse as sp
+
+    from mcmr.solvers.banded import BandedSolver, bone_curvature, curvature_apply
+
+    scene = two_sticks(n=5)
+    n, m = scene.n_frames, scene.n_joints
+    rng = np.random.default_rng(3)
+    x = scene.positions + 0.02 * rng.standard_normal(scene.positions.shape)
+    lin = linearise_bones(x, scene.bones, scene.source_lengths * 1.1)
+    lam = rng.standard_normal(n * len(scene.bones))
+    curv = bone_curvature(lin, lam, x)
+    # C by loops: lam_b+ (I - u u^T) / |d| on the joint pair's blocks
+    C = np.zeros((3 * m * n, 3 * m * n))
+    for f in range(n):
+        for b, (ja, jb) in enumerate(scene.bones):
+            d = x[f, ja] - x[f, jb]
+            u = d / np.linalg.norm(d)
+            P = (
+                max(lam[f * len(scene.bones) + b], 0)
+                * (np.eye(3) - np.outer(u, u))
+                / np.linalg.norm(d)
+            )
+            ia, ib = 3 * (f * m + ja), 3 * (f * m + jb)
+            for r, s_, sign in ((ia, ia, 1), (ib, ib, 1), (ia, ib, -1), (ib, ia, -1)):
+                C[r : r + 3, s_ : s_ + 3] += sign * P
+    V = rng.standard_normal((n, 3 * m, 4))
+    got = curvature_apply(curv, scene.bones, V)
+    np.testing.assert_allclose(got.reshape(n * 3 * m, 4), C @ V.reshape(n * 3 * m, 4), atol=1e-12)
+    # one SQP step: the KKT system with W = Q + C
+    Q = sp.identity(3 * m * n, format="csc") * 2.0 + sp.diags(rng.uniform(0.1, 1, 3 * m * n))
+    c = rng.standard_normal(3 * m * n)
+    solver = BandedSolver()
+    solver.prepare(Q.tocsc(), n, m)
+    sol = solver.solve(c, lin, FrameRows.empty(n, m), None, curv)
+    H = lin.H.toarray()
+    K = np.block([[Q.toarray() + C, H.T], [H, np.zeros((H.shape[0], H.shape[0]))]])
+    want = np.linalg.solve(K, np.concatenate([c, lin.h]))
+    np.testing.assert_allclose(sol.x, want[: 3 * m * n], atol=1e-9)
+    np.testing.assert_allclose(sol.lam, want[3 * m * n :], atol=1e-7)
+
+
+def test_anchor_holds_an_unscaled_partner_only_away_from_the_others():
+    from mcmr.solve.terms import AnchorTerm
+
+    scene = two_sticks(n=6)
+    final = np.array([2.0, 1.0])
+    term = AnchorTerm(scene, final, weight=1.0, near=0.0, far=1e-6)  # every frame far enough
+    w = term.quad.w
+    partner = np.flatnonzero(scene.character == 1)
+    assert len(w) == 3 * scene.n_frames * len(partner)  # only the unscaled character's joints
+    np.testing.assert_allclose(w, 1.0)
+    none = AnchorTerm(scene, final, weight=1.0, near=50.0, far=60.0)  # always "interacting"
+    assert len(none.quad.w) == 0
+
+
+def test_penetration_beyond_the_source_is_what_counts():
+    names = ("a0", "a1", "b0", "b1")
+    sk = Skeletons(names, np.array([-1, 0, -1, 2]), np.array([0, 0, 1, 1]))
+    src = np.zeros((1, 4, 3))
+    src[0, 1] = [1, 0, 0]
+    src[0, 2] = [0, 0.05, 0]  # b's bone parallel to a's, 5 cm away: overlapping capsules
+    src[0, 3] = [1, 0.05, 0]
+    spec = MetricsSpec(bone_class={"a1": "x", "b1": "x"}, radius={"x": 0.05})
+    out = src.copy()
+    out[0, 2:, 1] = 0.03  # 2 cm closer than in the source
+    assert penetration_metrics(src, sk, spec)[0] == pytest.approx(0.05)  # plain overlap
+    assert penetration_metrics(out, sk, spec, src=src)[0] == pytest.approx(0.02)
+    assert penetration_metrics(src, sk, spec, src=src)[0] == pytest.approx(0.0)
+
+
+def test_stress_table_and_verdict():
+    from mcmr.report.stress import per_variant, stress_claim, stress_table
+
+    good = {"status": "ok", "scales": "2,1", "bone_err_max": 1e-8, "converged": True,
+            "t_retarget_per_frame": 0.006}  # fmt: skip
+    rows = [
+        {**good, "sequence": "s", "override.variant": "a2", "method": "mcmr"},
+        {**good, "sequence": "s", "override.variant": "a2", "method": "db_ws",
+         "t_retarget_per_frame": 0.003},
+        {**good, "sequence": "s", "override.variant": "a4", "method": "mcmr",
+         "knee_flex_change_mean_deg_c0": 25.0},
+        {"status": "failed", "sequence": "s", "override.variant": "a0.25", "method": "mcmr",
+         "error": "did not converge"},
+    ]  # fmt: skip
+    t = stress_table(pd.DataFrame(rows))
+    assert list(t["variant"]) == ["a2", "a4", "a0.25"]
+    assert list(t["solved"]) == ["yes", "yes", "no"]
+    assert t.loc[0, "mcmr / DB-WS"] == pytest.approx(2.0)
+    assert t.loc[1, "failed"] == "knee" and t.loc[1, "passed"] == "8/9"
+    assert per_variant(t)["passed_every_test"].tolist() == [1, 0, 0]
+    c = stress_claim(t)
+    assert c.verdict == "not reproduced" and "1/3 cases pass every test, 2/3 solve" in c.measured
+    assert stress_claim(t.iloc[:1]).verdict == "reproduced"

@@ -107,7 +107,8 @@ def test_schur_with_every_constraint_of_mcmr():
     out = {}
     for kind in ("banded", "schur"):
         out[kind] = retarget(
-            scene, lengths, MCMR, None, SolverConfig(kind=kind, max_iter=300), n_neighbors=4,
+            scene, lengths, MCMR, None,
+            SolverConfig(kind=kind, max_iter=300, inexact_rtol=None), n_neighbors=4,
             foot_contact=FOOT, capsule_radius=radius,
         )  # fmt: skip
     a, b = out["schur"], out["banded"]
@@ -181,7 +182,8 @@ def test_vertical_slide_changes_no_solution_and_makes_the_axes_alike(monkeypatch
 
     def run():
         return retarget(
-            scene, lengths, MCMR, None, SolverConfig(kind="schur", max_iter=300), n_neighbors=4,
+            scene, lengths, MCMR, None,
+            SolverConfig(kind="schur", max_iter=300, inexact_rtol=None), n_neighbors=4,
             foot_contact=FOOT, capsule_radius=radius,
         )  # fmt: skip
 
@@ -215,7 +217,8 @@ def test_auto_hands_over_to_banded_from_the_start_where_schur_cannot_solve(
 
     def run(kind, **kw):
         return retarget(
-            scene, lengths, MCMR, None, SolverConfig(kind=kind, max_iter=300, **kw),
+            scene, lengths, MCMR, None,
+            SolverConfig(kind=kind, max_iter=300, **{"inexact_rtol": None, **kw}),
             n_neighbors=4, foot_contact=FOOT, capsule_radius=radius,
         )  # fmt: skip
 

@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -271,9 +273,15 @@ def test_unconnected_characters_split_into_groups_with_the_same_solution():
     far = side_by_side(base, 2, spacing=50.0)  # copies never share a kNN edge
     lengths = target_lengths(far, [2.0, 1.0, 2.0, 1.0])
     S = stiffness_weights(far.joint_names, CLASSES, W)
-    split = retarget(far, lengths, get_method("db_ws"), S, SolverConfig(), n_neighbors=5)
+    EXACT = SolverConfig(kind="banded", inexact_rtol=None)  # every step exact
+    split = retarget(far, lengths, get_method("db_ws"), S, EXACT, n_neighbors=5)
     joint = retarget(
-        far, lengths, get_method("db_ws"), S, SolverConfig(split_groups=False), n_neighbors=5
+        far,
+        lengths,
+        get_method("db_ws"),
+        S,
+        dataclasses.replace(EXACT, split_groups=False),
+        n_neighbors=5,
     )
     assert split.stats["independent_groups"] == 2 and joint.stats["independent_groups"] == 1
     assert np.abs(split.positions - joint.positions).max() < 1e-6
@@ -282,10 +290,10 @@ def test_unconnected_characters_split_into_groups_with_the_same_solution():
         target_lengths(base, [2.0, 1.0]),
         get_method("db_ws"),
         S[:12],
-        SolverConfig(),
+        EXACT,
         n_neighbors=5,
     )
     np.testing.assert_allclose(split.positions[:, 12:] - [50.0, 0, 0], alone.positions, atol=1e-9)
     # Delaunay connects everything: one group.
-    d = retarget(far, lengths, get_method("srp_ws"), S, SolverConfig())
+    d = retarget(far, lengths, get_method("srp_ws"), S, EXACT)
     assert d.stats["independent_groups"] == 1

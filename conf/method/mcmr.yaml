@@ -19,4 +19,7 @@ contact_distance: 0.13  # end effectors in contact: closer than this fraction of
 lift: true            # no character above its scaled source height over the floor (inequality)
 lift_margin: 0.01     # metres above the scaled source height allowed
 touch: true           # bones touching in the source may stay as close as there (no collision row)
+anchor_weight: 1.0    # an unscaled character away from the others stays its source (pull per joint)
+anchor_distance: [0.3, 0.8]  # metres to the nearest other character: no pull below, full pull above
+curvature_after: 20   # a final step not converged in 20 linearisations goes on with SQP steps
 pin_weight: 0.1       # roots held closer to their (height-scaled) source paths than solver's 0.01

@@ -192,6 +192,17 @@ def write_report(
         write_table(t, out, name, title, header)
         files += [out / f"{name}.{ext}" for ext in ("csv", "md", "html")]
         sections.append(f"## {title}\n\n{to_markdown(t)}")
+    if "override.variant" in df:  # a stress corpus (experiment=stress)
+        from mcmr.report.stress import per_variant, stress_table
+
+        st = stress_table(df)
+        for name, title, t in (
+            ("stress", "Stress corpus: mcmr per clip and variant", st),
+            ("stress_per_variant", "Stress corpus per variant", per_variant(st)),
+        ):
+            write_table(t, out, name, title, header)
+            files += [out / f"{name}.{ext}" for ext in ("csv", "md", "html")]
+            sections.append(f"## {title}\n\n{to_markdown(t)}")
     footer = (
         f"{prov['command']} | commit {prov['commit'][:12]} | {prov['date']} | {prov['machine']}"
         f" | BLAS {prov['jobs_blas_threads']}"

@@ -337,7 +337,8 @@ ACCEPTANCE = (
     ("slide", "foot slide in a stance <= 1 cm or no more than the source's"),
     ("contact", "end effectors within 0.25 m in the source: distance at the closest approach "
                 "within 5 cm of the source's; the declared contact pair's gap too"),
-    ("capsules", "capsule penetration <= 1 cm beyond the source's own"),
+    ("capsules", "capsule penetration (scaled capsules, beyond the source's own closeness) "
+                 "<= 1 cm"),
     ("bones", "bones within 1e-6 and converged (stationarity test)"),
 )  # fmt: skip
 
@@ -369,7 +370,7 @@ def _accept(row: pd.Series) -> dict[str, bool]:
         "partner": all(num(f"disp_mean_outside_c{c}") <= 0.05 for c in unscaled),
         "slide": slide,
         "contact": contact,
-        "capsules": num("penetration_max") <= 0.01 + num("penetration_max_source"),
+        "capsules": num("penetration_max") <= 0.01,
         "bones": num("bone_err_max", 1.0) <= 1e-6 and bool(g("converged")),
     }
 

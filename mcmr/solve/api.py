@@ -15,7 +15,6 @@ from mcmr.mesh import build_meshes
 from mcmr.methods import Method
 from mcmr.scene import Scene
 from mcmr.solve.baseline import base_stats, scmr_retarget
-from mcmr.solve.optimizer import VIOLATION_TOL
 from mcmr.solve.problem import SceneExtras
 from mcmr.solve.result import RetargetResult
 from mcmr.solve.settings import SolverConfig
@@ -188,7 +187,7 @@ def retarget(
     else:
         sol, extra = solve_scene(*args), {}
     t_ret = time.perf_counter() - t0
-    ok = sol.bone_err < cfg.tol and sol.kkt < cfg.kkt_tol and sol.violation < VIOLATION_TOL
+    ok = sol.bone_err < cfg.tol and sol.kkt < cfg.kkt_tol and sol.feasible
     if extra:  # windows: blending re-projects the bones; stationarity is each window's
         ok = sol.bone_err < cfg.tol
     stats = base_stats(scene, t_pre, t_ret, sol.iterations, sol.bone_err, ok)

@@ -84,10 +84,13 @@ def stack_rows(n: int, m: int, blocks: list[RowBlock]) -> tuple[FrameRows, list[
 
 
 class Constraint:
-    """Rows at the current iterate; ``release`` takes their multipliers (inequalities)."""
+    """Rows at the current iterate; ``release`` takes their multipliers (inequalities).
+
+    ``tolerance``: the violation (m) the final step accepts."""
 
     name = "constraint"
     couples_characters = False
+    tolerance = 1e-4
 
     def rows(self, x: np.ndarray, ctx: StepContext) -> RowBlock:
         raise NotImplementedError
@@ -225,6 +228,7 @@ class CollisionConstraint(Constraint):
 
     name = "collisions"
     couples_characters = True
+    tolerance = 1e-3  # capsules are a body's approximation at the centimetre level
 
     def __init__(self, scene: Scene, radius: np.ndarray, touch: bool = False) -> None:
         self.source, self.touch = scene.positions, touch

@@ -17,19 +17,21 @@ import logging
 import numpy as np
 
 from mcmr.energy import linearise_bones, relative_bone_error
-from mcmr.errors import LinearSolveError, SolverError
+from mcmr.errors import DependentRowsError, LinearSolveError, SolverError
 from mcmr.solve.constraints import stack_rows
 from mcmr.solve.problem import Problem
 from mcmr.solve.result import Solution
 from mcmr.solve.settings import DIVERGENCE_ERR, SolverConfig, resolve_kind
 from mcmr.solve.terms import StepContext
 from mcmr.solvers import make_solver
+from mcmr.solvers.banded import bone_curvature
 from mcmr.solvers.frames import independent_rows, row_space_bases
 
 log = logging.getLogger("mcmr")
 
 VIOLATION_TOL = 1e-4
-"""Contact, floor and collision constraints must hold to this (metres) at the final step."""
+"""Contact, floor and lift constraints must hold to this (metres) at the final step
+(``Constraint.tolerance``; collisions to 1 mm)."""
 
 
 def kkt_residual(problem: Problem, x: np.ndarray, c: np.ndarray, ctx: StepContext) -> float:
@@ -95,6 +97,8 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
     x = sc.positions.copy()
     iters, err, rows = 0, float("inf"), 0
     step_errors = np.zeros(cfg.morph_steps)
+    sqp, lam_bones, final_iters = None, None, 0
+    filtering = False  # set once a linear solve meets dependent rows
     for s in range(1, cfg.morph_steps + 1):
         ctx = problem.context(s, cfg.morph_steps)
         c = problem.rhs(ctx, x)
@@ -106,9 +110,33 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
             blocks = [con.rows(x, ctx) for con in problem.constraints]
             extra, where = stack_rows(n, m, blocks)
             lin = linearise_bones(x, sc.bones, ctx.lengths)
-            kept, keep = independent_rows(lin, extra)  # dependent rows dropped, never an error
+            kept, keep = extra, extra.mask()
+            if filtering:  # dependent rows seen earlier in this run: drop them first
+                kept, keep = independent_rows(lin, extra)
             rtol = _inner_rtol(cfg, ctx.last, prev)
-            sol = linear.solve(c, lin, kept, rtol)
+            after = problem.curvature_after
+            curv = None
+            if ctx.last and after is not None and final_iters >= after and lam_bones is not None:
+                # a final step that has not converged in `after` linearisations: SQP steps
+                # (the bones' curvature added to the energy; the exact banded solver)
+                if sqp is None:
+                    sqp = make_solver("banded")
+                    sqp.prepare(problem.Q, n, m)
+                curv = bone_curvature(lin, lam_bones, x)
+
+            def attempt(rows, curv=curv, lin=lin, rtol=rtol, c=c, sqp=sqp):
+                if curv is not None:
+                    return sqp.solve(c, lin, rows, None, curv)
+                return linear.solve(c, lin, rows, rtol)
+
+            try:
+                sol = attempt(kept)
+            except DependentRowsError:  # dropped, never an error; from now on every call
+                filtering = True
+                kept, keep = independent_rows(lin, extra)
+                sol = attempt(kept)
+            lam_bones = sol.lam
+            final_iters += int(ctx.last)
             lam = np.zeros(keep.shape)
             f, e = np.nonzero(keep)
             lam[f, e] = sol.lam_extra[f, np.cumsum(keep, axis=1)[f, e] - 1]
@@ -129,14 +157,15 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
                 )
             if ctx.last and err < cfg.tol:  # then the stationarity test
                 viol = _violation(problem, x, ctx)
-                kkt = kkt_residual(problem, x, c, ctx) if viol < VIOLATION_TOL else None
+                kkt = kkt_residual(problem, x, c, ctx) if _feasible(problem, x, ctx) else None
                 if kkt is not None and kkt < cfg.kkt_tol:
-                    return _done(x, iters, err, kkt, viol, step_errors, rows, linear)
+                    return _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp)
         step_errors[s - 1] = err
     viol = _violation(problem, x, ctx)
     kkt = kkt_residual(problem, x, c, ctx)
+    name = linear.name + ("+sqp" if sqp is not None else "")
     return Solution(
-        x, iters, err, kkt, viol, step_errors, rows, linear.name, 1, _linear_iterations(linear)
+        x, iters, err, kkt, viol, step_errors, rows, name, 1, _linear_iterations(linear)
     )
 
 
@@ -153,16 +182,23 @@ def _inner_rtol(cfg: SolverConfig, last: bool, prev_err: float) -> float | None:
     return max(1e-12, min(cfg.inexact_rtol, 1e-3 * prev_err))
 
 
-def _done(x, iters, err, kkt, viol, step_errors, rows, linear) -> Solution:
-    """The converged final step (its error is the last step's)."""
+def _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp=None) -> Solution:
+    """The converged final step (its error is the last step's); the solver named ``+sqp``
+    where SQP steps finished it."""
     step_errors[-1] = err
+    name = linear.name + ("+sqp" if sqp is not None else "")
     return Solution(
-        x, iters, err, kkt, viol, step_errors, rows, linear.name, 1, _linear_iterations(linear)
+        x, iters, err, kkt, viol, step_errors, rows, name, 1, _linear_iterations(linear)
     )
 
 
 def _linear_iterations(linear) -> int:
     return int(sum(getattr(linear, "cg_iterations", ())))
+
+
+def _feasible(problem: Problem, x: np.ndarray, ctx: StepContext) -> bool:
+    """Every constraint holds to its own tolerance (collisions 1 mm, the rest 0.1 mm)."""
+    return all(con.violation(x, ctx) <= con.tolerance for con in problem.constraints)
 
 
 def _violation(problem: Problem, x: np.ndarray, ctx: StepContext) -> float:

@@ -25,6 +25,7 @@ from mcmr.solve.constraints import (
 from mcmr.solve.settings import SolverConfig
 from mcmr.solve.terms import (
     AccelerationTerm,
+    AnchorTerm,
     InteractionTerm,
     LaplacianTerm,
     PinTerm,
@@ -83,6 +84,7 @@ class Problem:
     constraints: list[Constraint]
     Q: sp.csc_matrix
     floor_height: float
+    curvature_after: int | None = None
 
     def context(self, step: int, n_steps: int) -> StepContext:
         """Bone lengths, size factors and root targets of morph step ``step``."""
@@ -92,7 +94,8 @@ class Problem:
         scale = 1.0 + frac * (final - 1.0)
         l_s = sc.source_lengths + frac * (self.lengths - sc.source_lengths)
         roots = root_targets(sc, scale, self.floor_height)
-        return StepContext(step, n_steps, l_s, scale, roots, final)
+        prev = 1.0 + (step - 1) / n_steps * (final - 1.0)
+        return StepContext(step, n_steps, l_s, scale, roots, final, prev)
 
     def rhs(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
         return sum(t.rhs(ctx, x) for t in self.terms)
@@ -146,6 +149,10 @@ def build_problem(
                 SlideTerm(scene, joints, planted[:, joints], method.slide_weight, floor_height)
             )
         constraints.append(ContactConstraint(scene, planted, floor_height))
+    if method.anchor_weight > 0 and scene.n_characters > 1:
+        final = height_scales(scene, lengths)
+        if np.isclose(final, 1.0).any():
+            terms.append(AnchorTerm(scene, final, method.anchor_weight, *method.anchor_distance))
     if _interaction_on(method, extras) and method.interaction_weight > 0:
         terms.append(InteractionTerm(scene, extras.contact_pairs, method.interaction_weight))
     if method.floor:
@@ -155,4 +162,7 @@ def build_problem(
     if _collisions_on(method, extras, scene.n_characters):
         constraints.append(CollisionConstraint(scene, extras.radius, method.touch))
     Q, _ = assemble([t.quad for t in terms])
-    return Problem(scene, np.asarray(lengths, float), terms, constraints, Q, floor_height)
+    return Problem(
+        scene, np.asarray(lengths, float), terms, constraints, Q, floor_height,
+        method.curvature_after,
+    )  # fmt: skip

@@ -40,6 +40,7 @@ class Solution:
         groups: independent problems solved (1 for one group).
         linear_iterations: conjugate-gradient iterations of an iterative linear solver
             (``schur``), summed over the linearisations (0 for the direct solvers).
+        feasible: every constraint holds to its own tolerance (``Constraint.tolerance``).
     """
 
     x: np.ndarray
@@ -52,6 +53,7 @@ class Solution:
     solver: str
     groups: int = 1
     linear_iterations: int = 0
+    feasible: bool = True
 
     @staticmethod
     def combine(parts: list[Solution], x: np.ndarray) -> Solution:
@@ -67,4 +69,5 @@ class Solution:
             "+".join(sorted({p.solver for p in parts})),  # e.g. 'banded+schur' after a fallback
             sum(p.groups for p in parts),
             sum(p.linear_iterations for p in parts),
+            all(p.feasible for p in parts),
         )

@@ -65,7 +65,7 @@ class SolverConfig:
             (per-frame blocks with Q's own frame block; cheaper to build, more iterations).
     """
 
-    kind: str = "banded"
+    kind: str = "auto"
     morph_steps: int = 10
     w_acc: float = 0.2
     acceleration: str = "absolute"
@@ -81,7 +81,7 @@ class SolverConfig:
     window: int | None = None
     window_overlap: int = 20
     n_jobs: int = 1
-    inexact_rtol: float | None = None
+    inexact_rtol: float | None = 1e-5
     preconditioner: str = "pairs"
     fallback: bool = True
 

@@ -36,6 +36,8 @@ class StepContext:
         scale: (C,) each character's size factor at this step (1 at the source).
         roots: (n, C, 3) root targets of this step (height scaled about the floor).
         final_scale: (C,) each character's size factor at the last step.
+        prev_scale: (C,) each character's size factor at the previous step (1 before the
+            first).
     """
 
     step: int
@@ -44,6 +46,7 @@ class StepContext:
     scale: np.ndarray
     roots: np.ndarray
     final_scale: np.ndarray
+    prev_scale: np.ndarray | None = None
 
     @property
     def frac(self) -> float:
@@ -131,7 +134,9 @@ class LaplacianTerm(Term):
         if self.mode == "scaled":
             return self.scaled_target(self.source, ctx.scale)
         if self.mode == "scaled_previous":
-            prev = 1.0 + (ctx.step - 1) / ctx.n_steps * (ctx.final_scale - 1.0)
+            prev = ctx.prev_scale
+            if prev is None:  # a context built by hand
+                prev = 1.0 + (ctx.step - 1) / ctx.n_steps * (ctx.final_scale - 1.0)
             base = self.source if ctx.step == 1 else x
             return self.scaled_target(base, ctx.scale / prev)
         if self.mode == "previous_step" and ctx.step > 1:
@@ -239,3 +244,32 @@ class InteractionTerm(Term):
         V = scene.positions
         t = (V[f, a] - V[f, b]).ravel()
         self.quad = QuadraticTerm("interaction", A, np.full(3 * K, w), t)
+
+
+class AnchorTerm(Term):
+    """An unscaled character away from every other character stays its source: joint by joint
+    ``1/2 w(f) |x_j - v_j|^2`` for the joints of every character whose size factor is 1, with
+    ``w(f) = weight * clip((d(f) - near) / (far - near), 0, 1)``, d(f) the source distance from
+    the character's joints to the nearest joint of another character at frame f: no pull where
+    they interact, the full pull where they are ``far`` apart. Diagonal (within a frame, one
+    joint, every axis alike): the linear solvers' structure is kept."""
+
+    name = "anchor"
+
+    def __init__(
+        self, scene: Scene, final_scale: np.ndarray, weight: float, near: float, far: float
+    ) -> None:
+        n, m = scene.n_frames, scene.n_joints
+        V = scene.positions
+        w = np.zeros((n, m))
+        for c in np.flatnonzero(np.isclose(final_scale, 1.0)):
+            own = scene.character == c
+            if own.all():
+                continue
+            a, b = V[:, own], V[:, ~own]
+            d = np.sqrt(((a[:, :, None] - b[:, None]) ** 2).sum(-1)).min(axis=(1, 2))  # (n,)
+            ramp = np.clip((d - near) / max(far - near, 1e-9), 0.0, 1.0)
+            w[:, own] = weight * ramp[:, None]
+        on = np.flatnonzero(np.repeat(w.ravel(), 3) > 0)
+        A = sp.csr_matrix((np.ones(len(on)), (np.arange(len(on)), on)), shape=(len(on), 3 * m * n))
+        self.quad = QuadraticTerm("anchor", A, np.repeat(w.ravel(), 3)[on], V.ravel()[on])

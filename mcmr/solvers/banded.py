@@ -78,11 +78,14 @@ class BandedSolver:
             raise SolverError("solver used before prepare()")
         return frame_bases(lin, extra)
 
-    def reduce(self, lin: BoneLinearisation, extra: FrameRows | None = None):
+    def reduce(
+        self, lin: BoneLinearisation, extra: FrameRows | None = None, curv: np.ndarray | None = None
+    ):
         """Eliminate each frame's constraints.
 
         Returns (Y, N, R, ab): the bases of :meth:`bases`, and ``ab`` the reduced Hessian
-        N^T Q N in LAPACK upper band storage (padded columns get a unit diagonal).
+        N^T (Q + C) N in LAPACK upper band storage (padded columns get a unit diagonal); C is
+        the bones' curvature ``curv`` (:func:`curvature_apply`), within frames, or none.
         """
         Y, R, N, pad = self.bases(lin, extra)
         n, k = self.n, N.shape[2]
@@ -90,6 +93,8 @@ class BandedSolver:
         QN = np.empty_like(N)
         for a in range(3):  # Q has no cross-axis terms: one (m x m) product per axis
             QN[:, a::3] = self.diag[:, a] @ N[:, a::3]
+        if curv is not None:
+            QN += curvature_apply(curv, lin.bones, N)
         blocks = [Nt @ QN]
         for off in range(1, MAX_FRAME_OFFSET + 1):
             blocks.append((Nt[: n - off] * self.offd[off - 1, : n - off, None, :]) @ N[off:])
@@ -104,10 +109,20 @@ class BandedSolver:
         lin: BoneLinearisation,
         extra: FrameRows | None = None,
         rtol: float | None = None,
+        curv: np.ndarray | None = None,
     ) -> KKTSolution:
+        """See :class:`mcmr.solvers.base.KKTSolver`; ``curv`` (n, B, 3, 3): the bones'
+        curvature added to Q within each frame (an SQP step: :func:`bone_curvature`)."""
         del rtol  # exact
         n, s = self.n, self.s
-        Y, N, R, ab = self.reduce(lin, extra)
+        Y, N, R, ab = self.reduce(lin, extra, curv)
+
+        def W(v: np.ndarray) -> np.ndarray:
+            out = self.Q @ v
+            if curv is not None:
+                out = out + curvature_apply(curv, lin.bones, v.reshape(n, s, 1)).ravel()
+            return out
+
         k = N.shape[2]
         B = lin.u.shape[1]
         h = np.broadcast_to(lin.lengths, (n, B))
@@ -122,14 +137,39 @@ class BandedSolver:
                 "motion the bone constraints allow (singular KKT system)"
             ) from None
         xp = xp.ravel()
-        g = np.einsum("nik,ni->nk", N, (c - self.Q @ xp).reshape(n, s)).ravel()
+        g = np.einsum("nik,ni->nk", N, (c - W(xp)).reshape(n, s)).ravel()
         y = sla.cho_solve_banded((cf, False), g, check_finite=False)
         x = xp + np.einsum("nik,nk->ni", N, y.reshape(n, k)).ravel()
-        # Multipliers from the frame-wise stationarity: H_i^T lam_i = (c - Q x)_i.
-        r = (c - self.Q @ x).reshape(n, s)
+        # Multipliers from the frame-wise stationarity: H_i^T lam_i = (c - W x)_i.
+        r = (c - W(x)).reshape(n, s)
         lam = np.linalg.solve(R, np.einsum("nij,ni->nj", Y, r)[..., None])[..., 0]
         resid = r - np.einsum("nij,nj->ni", Y, np.einsum("nij,nj->ni", R, lam))
         rel = np.linalg.norm(resid) / max(np.linalg.norm(c), 1e-300)
         if not np.isfinite(rel) or rel > RESIDUAL_TOL:
             raise SolverError(f"the banded solve has relative residual {rel:.2e}")
         return KKTSolution(x, lam[:, :B].ravel(), lam[:, B:])
+
+
+def bone_curvature(lin: BoneLinearisation, lam: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """(n, B, 3, 3) the bone constraints' curvature, ``lam_b (I - u u^T) / |d_b|`` per frame and
+    bone at positions ``x`` (n, m, 3), with multipliers ``lam`` (n B,) clipped at zero (a bone the
+    energy stretches: its curvature is positive; one it compresses would make the Hessian
+    indefinite and is left out). Added to Q it makes a linearised solve an SQP step."""
+    n, B, _ = lin.u.shape
+    d = np.linalg.norm(x[:, lin.bones[:, 0]] - x[:, lin.bones[:, 1]], axis=-1)  # (n, B)
+    w = np.maximum(lam.reshape(n, B), 0.0) / d
+    P = np.eye(3)[None, None] - lin.u[..., :, None] * lin.u[..., None, :]
+    return w[..., None, None] * P
+
+
+def curvature_apply(curv: np.ndarray, bones: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """C V for the curvature ``curv`` (n, B, 3, 3) and V (n, 3m, k): bone b's block acts on
+    the difference of its two joints' rows."""
+    n, s, k = V.shape
+    Vj = V.reshape(n, s // 3, 3, k)
+    D = Vj[:, bones[:, 0]] - Vj[:, bones[:, 1]]  # (n, B, 3, k)
+    F = np.einsum("nbij,nbjk->nbik", curv, D)
+    out = np.zeros_like(Vj)
+    np.add.at(out, (slice(None), bones[:, 0]), F)
+    np.add.at(out, (slice(None), bones[:, 1]), -F)
+    return out.reshape(n, s, k)

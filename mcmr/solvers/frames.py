@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from mcmr.energy import BoneLinearisation, FrameRows
-from mcmr.errors import SolverError
+from mcmr.errors import DependentRowsError, SolverError
 
 
 def frame_bases(lin: BoneLinearisation, extra: FrameRows | None = None):
@@ -46,7 +46,7 @@ def frame_bases(lin: BoneLinearisation, extra: FrameRows | None = None):
     if small.any():
         f, row = np.argwhere(small)[0]
         what = "bone" if row < B else "contact/floor/collision"
-        raise SolverError(
+        raise DependentRowsError(
             f"the constraints of frame {f} are linearly dependent (a {what} row, "
             f"{row} of {B + int(counts[f])})"
         )

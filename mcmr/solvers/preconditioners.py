@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import get_lapack_funcs
 
-from mcmr.errors import LinearSolveError
+from mcmr.errors import DependentRowsError, LinearSolveError
 from mcmr.solvers.selected_inverse import block_band_inverse
 
 potrf, trtri = get_lapack_funcs(("potrf", "trtri"), dtype=np.float64)
@@ -70,7 +70,7 @@ def spd_inverse(P: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         kept = np.where(d > 0, piv**2 / np.where(d > 0, d, 1.0), 0.0)
     if P.size and not kept.min() > 1e-10:
-        raise LinearSolveError(
+        raise DependentRowsError(
             "the constraint rows of a frame are linearly dependent (schur preconditioner singular)"
         )
     return Ui @ np.swapaxes(Ui, 1, 2)
