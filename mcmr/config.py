@@ -118,7 +118,9 @@ class VariantConfig:
             head end, SMPL-like names) or 'lab_like' (27 joints, four spine joints, finger ends).
         z_up_metres: every file rewritten Z-up in metres (read with unit 1, up axis z).
         approach: the last character moved toward the first (horizontally, on every frame)
-            until their source capsules overlap by ``approach_overlap`` metres at their closest.
+            until their closest bones' capsules (typical limb radius 0.06 m; bones to hands and
+            toes left out) overlap by ``approach_overlap`` metres at their closest frame
+            (:func:`mcmr.pipeline.approach_shift`); applied as the character's ``offset``.
         approach_overlap: metres.
     """
 

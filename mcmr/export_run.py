@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,12 @@ def character_sources(run: RunConfig, z: dict) -> list[SourceFrames]:
         own = ch.load_options(opts)
         data = read_motion_data(path, own)
         src = source_frames(data, own, character_selection(data, own, run.skeleton))
+        if ch.offset is not None:  # placed beside the others, as the job loaded it
+            from mcmr.motion import Motion
+
+            m = src.motion
+            moved = Motion(m.skeleton, m.positions + np.asarray(ch.offset), m.fps)
+            src = dataclasses.replace(src, motion=moved)
         if run.sequence.loop_to is not None:
             idx = ping_pong_indices(src.joint_frames.shape[0], run.sequence.loop_to)
             from mcmr.motion import Motion

@@ -18,10 +18,18 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig, VariantConfig
+from mcmr.conventions import to_canonical
 from mcmr.errors import ConfigError, DataError, ValidationError
 from mcmr.io.atomic import atomic_write, atomic_write_text, write_json
 from mcmr.io.data import locate
-from mcmr.io.motion_file import LoadOptions, MotionData, motion_from_bvh, read_motion_data, renamed
+from mcmr.io.motion_file import (
+    LoadOptions,
+    MotionData,
+    motion_from_bvh,
+    read_motion_data,
+    renamed,
+    selection_tree,
+)
 from mcmr.joints import JointSelection, infer_joint_selection, selection_fits
 from mcmr.limits import Limits, fit_window, solve_bytes
 from mcmr.metrics import Skeletons, compute_metrics, contact_gap_metrics
@@ -85,8 +93,12 @@ def character_selection(
             "skeleton from the file's joint tree (skeleton=auto)",
             data.path, skel.name, missing[:4],
         )  # fmt: skip
-    offsets = np.asarray(tree.offsets, float) * opts.unit
-    inferred = infer_joint_selection(tree.names, tree.parents, offsets, tree.is_end_site, data.path)
+    # the tree joint selection sees (attach applied, metres, mirrored if left-handed), turned
+    # into mcmr's +Y-up frame (the head is found by its height)
+    parents, offsets = selection_tree(tree, opts, JointSelection())
+    if opts.up_axis != "y":
+        offsets = offsets @ to_canonical(opts.up_axis).T
+    inferred = infer_joint_selection(tree.names, parents, offsets, tree.is_end_site, data.path)
     log.info(
         "%s: inferred joints: dropped %s (tiny leaves), end sites kept %s, zero offsets merged",
         data.path, list(inferred.drop), list(inferred.end_sites),
@@ -100,7 +112,7 @@ def load_scene(
     """Read every character file of ``seq`` (relative to the data directory, or absolute) into
     a scene, within ``limits`` (default :class:`Limits`)."""
     if seq.variant.active:
-        seq = variant_sequence(seq, data_dir)
+        seq = resolved_sequence(seq, skel, data_dir, limits)
     opts = load_options(seq, limits)
     chars = []
     for c in seq.characters:
@@ -117,8 +129,6 @@ def load_scene(
     except ValidationError as e:
         files = ", ".join(c.file for c in seq.characters)
         raise ValidationError(f"sequence {seq.name!r} ({files}): {e}") from None
-    if seq.variant.approach and scene.n_characters >= 2:
-        scene = approached(scene, seq.variant.approach_overlap)
     return scene if seq.loop_to is None else loop_with_reverse(scene, seq.loop_to)
 
 
@@ -167,19 +177,41 @@ def variant_sequence(seq: SequenceConfig, data_dir: str | None) -> SequenceConfi
 
         names = SMPL_LIKE_RENAME if v.rig == "smpl_like" else LAB_LIKE_RENAME
         contact = [names.get(contact[0], contact[0]), *contact[1:]]
-    return dataclasses.replace(
-        seq, characters=chars, contact=contact, variant=VariantConfig(approach=v.approach)
-    )
+    rest = dataclasses.replace(v, rig=None, z_up_metres=False)  # written out: only approach left
+    return dataclasses.replace(seq, characters=chars, contact=contact, variant=rest)
 
 
-def approached(scene: Scene, overlap: float) -> Scene:
-    """``scene`` with its last character moved horizontally toward the first, on every frame,
-    until, at the frame where their roots are closest, their closest bones' axes are ``overlap``
-    metres inside two typical limb capsules (0.06 m radius each) of each other."""
+def resolved_sequence(
+    seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None, limits: Limits | None = None
+) -> SequenceConfig:
+    """``seq`` with its stress variant written out: the rewritten files
+    (:func:`variant_sequence`), and the approach as the last character's ``offset``
+    (:func:`approach_shift`), so that the result loads (and exports) as a plain sequence."""
+    seq = variant_sequence(seq, data_dir)
+    v = seq.variant
+    if not v.approach or len(seq.characters) < 2:
+        return dataclasses.replace(seq, variant=VariantConfig())
+    plain = dataclasses.replace(seq, variant=VariantConfig())
+    shift = approach_shift(load_scene(plain, skel, data_dir, limits), v.approach_overlap)
+    last = seq.characters[-1]
+    offset = (np.asarray(last.offset or [0.0, 0.0, 0.0]) + shift).tolist()
+    chars = [*seq.characters[:-1], dataclasses.replace(last, offset=offset)]
+    return dataclasses.replace(plain, characters=chars)
+
+
+APPROACH_RADIUS = 0.06
+"""Radius (m) of a typical limb capsule, for the approach variant."""
+
+
+def approach_shift(scene: Scene, overlap: float) -> np.ndarray:
+    """(3,) horizontal translation of the last character toward the first (along their roots'
+    line at the frame where the roots are closest) after which, at their closest frame, the
+    axes of their closest bones (bones to an end joint, hands and toes, left out: those may
+    touch in the source already) are ``overlap`` inside two typical limb capsules of each
+    other: ``2 APPROACH_RADIUS - overlap`` apart (bisection)."""
     from mcmr.conventions import GROUND_AXES
     from mcmr.geometry import segment_closest
 
-    a, b = scene.joint_slice(0), scene.joint_slice(scene.n_characters - 1)
     ra, rb = scene.roots[0], scene.roots[-1]
     g = list(GROUND_AXES)
     gap = np.linalg.norm(scene.positions[:, ra, g] - scene.positions[:, rb, g], axis=1)
@@ -187,22 +219,32 @@ def approached(scene: Scene, overlap: float) -> Scene:
     u = np.zeros(3)
     u[g] = scene.positions[f, ra, g] - scene.positions[f, rb, g]
     u /= max(np.linalg.norm(u), 1e-12)
-    bones = scene.bones
-    ba = bones[(bones[:, 0] >= a.start) & (bones[:, 0] < a.stop)]
-    bb = bones[(bones[:, 0] >= b.start) & (bones[:, 0] < b.stop)]
-    P = scene.positions[f]
-    radius = 0.06  # a typical limb capsule: both radii together 0.12 m
-    d = segment_closest(
-        P[ba[:, 0]][:, None], P[ba[:, 1]][:, None], P[bb[:, 0]][None], P[bb[:, 1]][None]
-    )[2]
-    # move until the closest bones are `overlap` inside each other's capsules
-    shift = float(d.min()) - 2 * radius + overlap
-    chars = list(scene.characters)
-    last = chars[-1]
-    moved = Motion(last.motion.skeleton, last.motion.positions + shift * u, last.motion.fps)
-    chars[-1] = Character(last.name, moved, last.inferred)
-    log.info("sequence variant: %r moved %.3f m toward %r", last.name, shift, chars[0].name)
-    return make_scene(chars)
+    leaf = np.ones(scene.n_joints, bool)
+    leaf[scene.parents[scene.parents >= 0]] = False
+    body = scene.bones[~leaf[scene.bones[:, 0]]]
+    ca, cb = scene.character[body[:, 0]], scene.character[body[:, 0]]
+    ba, bb = body[ca == 0], body[cb == scene.n_characters - 1]
+    P = scene.positions
+
+    def closest(shift: float) -> float:
+        q = P + 0.0
+        q[:, scene.character == scene.n_characters - 1] += shift * u
+        d = segment_closest(
+            P[:, ba[:, 0]][:, :, None], P[:, ba[:, 1]][:, :, None],
+            q[:, bb[:, 0]][:, None], q[:, bb[:, 1]][:, None],
+        )[2]  # fmt: skip
+        return float(d.min())
+
+    target = 2 * APPROACH_RADIUS - overlap
+    if closest(0.0) <= target:
+        return np.zeros(3)
+    lo, hi = 0.0, float(gap[f])
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if closest(mid) > target else (lo, mid)
+    log.info("sequence variant: %r moved %.3f m toward %r", scene.characters[-1].name, hi,
+             scene.characters[0].name)  # fmt: skip
+    return hi * u
 
 
 LIST_PARTS = ("spine", "feet", "end_effectors", "knees", "elbows")
@@ -255,11 +297,12 @@ def complete_skeleton(skel: SkeletonConfig, scene: Scene) -> SkeletonConfig:
 
 
 def resolve_variant(run: RunConfig) -> RunConfig:
-    """``run`` with its sequence's stress variant written out (:func:`variant_sequence`): the
-    files, units, axes and contact joint names the job actually reads."""
-    if not (run.sequence.variant.rig or run.sequence.variant.z_up_metres):
+    """``run`` with its sequence's stress variant written out (:func:`resolved_sequence`):
+    the files, units, axes, offsets and contact joint names the job actually reads."""
+    if not run.sequence.variant.active:
         return run
-    return dataclasses.replace(run, sequence=variant_sequence(run.sequence, run.data_dir))
+    seq = resolved_sequence(run.sequence, run.skeleton, run.data_dir, run.limits)
+    return dataclasses.replace(run, sequence=seq)
 
 
 def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:

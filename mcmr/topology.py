@@ -10,7 +10,8 @@ and a *leaf* whose bone is shorter than :data:`TINY_LEAF` (2.5%) of the skeleton
 longest joint-to-joint path, about 1.25 standing heights: 5 cm for a 1.7 m person) is dropped,
 again and again until none is left, so a finger or thumb chain of short bones goes as a whole
 and the hand ends at the wrist (on the CMU files: exactly ``conf/skeleton/cmu_mb.yaml``'s
-selection).
+selection); then, where a joint's kept children are two or more leaves each shorter than the
+joint's own bone (a hand's fingers and thumb: CMU's ASF files), those go too.
 
 **Body parts** (:func:`infer_parts`): the *trunk* runs from the root through every joint whose
 subtree holds more than one end; the single-ended subtrees that hang from it are the limbs, the
@@ -140,7 +141,15 @@ def infer_selection(
     while True:
         has_kept_child = np.zeros(len(names), bool)
         has_kept_child[parents[(parents >= 0) & keep]] = True
-        tiny = np.flatnonzero(keep & ~has_kept_child & (parents >= 0) & (length < limit))
+        leaf = keep & ~has_kept_child & (parents >= 0)
+        tiny = np.flatnonzero(leaf & (length < limit))
+        if not len(tiny):
+            # then digits: a joint whose kept children are two or more leaves, each shorter
+            # than the joint's own bone, is a hand (fingers and thumb) or a foot: they go
+            for j in np.unique(parents[leaf]):
+                kids = np.flatnonzero((parents == j) & keep)
+                if len(kids) >= 2 and leaf[kids].all() and (length[kids] < length[j]).all():
+                    tiny = np.union1d(tiny, kids)
         if not len(tiny):
             break
         keep[tiny] = False

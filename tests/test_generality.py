@@ -163,12 +163,21 @@ def test_approach_metric_known_answer():
 
 def test_acceptance_reads_every_character():
     row = {"scales": "1,2", "knee_flex_change_mean_deg_c1": 20.0, "converged": True,
-           "bone_err_max": 1e-8, "disp_mean_outside_c0": 0.01}  # fmt: skip
+           "knee_flexed30_frac_c1": 0.0, "bone_err_max": 1e-8, "disp_mean_outside_c0": 0.01,
+           "penetration_max": 0.0}  # fmt: skip
     a = _accept(pd.Series(row))
     assert not a["knee"]  # B is the scaled one here
-    assert a["partner"]
+    assert a["partner"] and a["capsules"] and a["contact"]
+    row["knee_flex_change_mean_deg_c1"] = 5.0
+    assert _accept(pd.Series(row))["knee"]
     row["disp_mean_outside_c0"] = 0.09
     assert not _accept(pd.Series(row))["partner"]
+    # what should have been measured and is missing fails
+    row["contact_frame"] = 12  # a declared contact without its gap
+    missing = _accept(pd.Series({k: v for k, v in row.items() if k != "penetration_max"}))
+    assert not missing["contact"] and not missing["capsules"]
+    row["knee_flexed30_frac_c1"] = None
+    assert not _accept(pd.Series(row))["knee"]
 
 
 @pytest.mark.parametrize("name", sorted(p.stem for p in (conf_dir() / "method").glob("*.yaml")))
@@ -259,7 +268,8 @@ def test_stress_table_and_verdict():
     from mcmr.report.stress import per_variant, stress_claim, stress_table
 
     good = {"status": "ok", "scales": "2,1", "bone_err_max": 1e-8, "converged": True,
-            "t_retarget_per_frame": 0.006}  # fmt: skip
+            "t_retarget_per_frame": 0.006, "penetration_max": 0.0,
+            "knee_flex_change_mean_deg_c0": 1.0, "knee_flexed30_frac_c0": 0.0}  # fmt: skip
     rows = [
         {**good, "sequence": "s", "override.variant": "a2", "method": "mcmr"},
         {**good, "sequence": "s", "override.variant": "a2", "method": "db_ws",
@@ -278,3 +288,36 @@ def test_stress_table_and_verdict():
     c = stress_claim(t)
     assert c.verdict == "not reproduced" and "1/3 cases pass every test, 2/3 solve" in c.measured
     assert stress_claim(t.iloc[:1]).verdict == "reproduced"
+
+
+def test_approach_variant_overlaps_and_exports(data_dir, tmp_path):
+    """B moved into A's capsules: the closest body bones end up 0.10 m apart (0.02 m inside two
+    0.06 m capsules); the job records the move as B's offset, so its export reads back."""
+    from mcmr.export_run import character_sources
+    from mcmr.geometry import segment_closest
+    from mcmr.pipeline import resolve_variant
+
+    run, scene = _run(data_dir, "sequence=handshake", "+variant=close2")
+    plain, pscene = _run(data_dir, "sequence=handshake", "+variant=a2")
+    resolved = resolve_variant(run)
+    off = np.asarray(resolved.sequence.characters[1].offset)
+    assert np.linalg.norm(off) > 0.05 and off[1] == 0.0  # horizontal
+    np.testing.assert_allclose(scene.positions[:, 20:] - off, pscene.positions[:, 20:], atol=1e-9)
+    body = [b for b in scene.bones if b[0] in set(scene.parents.tolist())]  # not to an end
+    ba = np.array([b for b in body if b[0] < 20])
+    bb = np.array([b for b in body if b[0] >= 20])
+    P = scene.positions
+    d = segment_closest(P[:, ba[:, 0]][:, :, None], P[:, ba[:, 1]][:, :, None],
+                        P[:, bb[:, 0]][:, None], P[:, bb[:, 1]][:, None])[2]  # fmt: skip
+    assert d.min() == pytest.approx(0.10, abs=1e-4)
+    srcs = character_sources(resolved, {"source": scene.positions, "character": scene.character})
+    assert len(srcs) == 2
+
+
+def test_skeleton_auto_on_asf_is_cmu_mb(data_dir):
+    run, scene = _run(data_dir, "sequence=high_five_asf")
+    auto, ascene = _run(data_dir, "sequence=high_five_asf", "skeleton=auto")
+    assert ascene.joint_names == scene.joint_names
+    np.testing.assert_array_equal(ascene.positions, scene.positions)
+    got = complete_skeleton(auto.skeleton, ascene)
+    assert got.knees == ["LeftLeg", "RightLeg"] and got.elbows == ["LeftForeArm", "RightForeArm"]

@@ -92,7 +92,7 @@ def renamed(data: MotionData, rename: Mapping[str, str] | None) -> MotionData:
     return dataclasses.replace(data, names=tuple(new))
 
 
-def _selection_tree(
+def selection_tree(
     data: MotionData, options: LoadOptions, selection: JointSelection
 ) -> tuple[np.ndarray, np.ndarray]:
     """Parents and rest offsets (metres) that joint selection sees: each ``options.attach``
@@ -157,7 +157,7 @@ def source_frames(
 
     data = renamed(data, options.rename)
     motion, glob = _fk(data, options, selection)
-    sel_parents, sel_offsets = _selection_tree(data, options, selection)
+    sel_parents, sel_offsets = selection_tree(data, options, selection)
     idx, _, _, _ = selection_indices(
         data.names, sel_parents, sel_offsets, data.is_end_site, selection
     )
@@ -241,7 +241,7 @@ def _fk(
         trans = trans.copy()
         trans[:, roots] = trans[:, roots] @ C.T
     positions, glob = forward_kinematics(data.parents, rot, trans)
-    sel_parents, sel_offsets = _selection_tree(data, options, selection)
+    sel_parents, sel_offsets = selection_tree(data, options, selection)
     skel, pos = select_joints(
         data.names,
         sel_parents,

@@ -355,11 +355,15 @@ def _accept(row: pd.Series) -> dict[str, bool]:
     scaled = [c for c in chars if scales[c] != 1.0] or [0]
     unscaled = [c for c in chars if scales[c] == 1.0]
     slide = all(num(f"foot_slide_c{c}") <= max(0.01, num(f"foot_slide_source_c{c}")) for c in chars)
-    contact = num("approach_change_max") <= 0.05 and num("contact_gap_change") <= 0.05
+    # a missing value fails where the job should have measured it (a declared contact, the
+    # knees of a scaled character, capsules); none where nothing exists to measure
+    declared = g("contact_frame") is not None and not pd.isna(g("contact_frame"))
+    gap = num("contact_gap_change", 1.0) if declared else 0.0
+    contact = num("approach_change_max") <= 0.05 and gap <= 0.05
     return {
         "knee": all(
-            abs(num(f"knee_flex_change_mean_deg_c{c}")) <= 10
-            and num(f"knee_flexed30_frac_c{c}") <= 0.05
+            abs(num(f"knee_flex_change_mean_deg_c{c}", 90.0)) <= 10
+            and num(f"knee_flexed30_frac_c{c}", 1.0) <= 0.05
             for c in scaled
         ),
         "feet": all(
@@ -370,7 +374,7 @@ def _accept(row: pd.Series) -> dict[str, bool]:
         "partner": all(num(f"disp_mean_outside_c{c}") <= 0.05 for c in unscaled),
         "slide": slide,
         "contact": contact,
-        "capsules": num("penetration_max") <= 0.01,
+        "capsules": num("penetration_max", 1.0) <= 0.01,
         "bones": num("bone_err_max", 1.0) <= 1e-6 and bool(g("converged")),
     }
 

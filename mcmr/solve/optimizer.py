@@ -116,7 +116,11 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
             rtol = _inner_rtol(cfg, ctx.last, prev)
             after = problem.curvature_after
             curv = None
-            if ctx.last and after is not None and final_iters >= after and lam_bones is not None:
+            sqp_ok = cfg.fallback or kind == "banded"  # banded fits limits.memory_gb
+            if (
+                ctx.last and sqp_ok and after is not None and final_iters >= after
+                and lam_bones is not None
+            ):  # fmt: skip
                 # a final step that has not converged in `after` linearisations: SQP steps
                 # (the bones' curvature added to the energy; the exact banded solver)
                 if sqp is None:
@@ -134,7 +138,11 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
             except DependentRowsError:  # dropped, never an error; from now on every call
                 filtering = True
                 kept, keep = independent_rows(lin, extra)
-                sol = attempt(kept)
+                try:
+                    sol = attempt(kept)
+                except DependentRowsError:  # nearly dependent: a stricter test
+                    kept, keep = independent_rows(lin, extra, 1e-2)
+                    sol = attempt(kept)
             lam_bones = sol.lam
             final_iters += int(ctx.last)
             lam = np.zeros(keep.shape)
@@ -165,8 +173,9 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
     kkt = kkt_residual(problem, x, c, ctx)
     name = linear.name + ("+sqp" if sqp is not None else "")
     return Solution(
-        x, iters, err, kkt, viol, step_errors, rows, name, 1, _linear_iterations(linear)
-    )
+        x, iters, err, kkt, viol, step_errors, rows, name, 1, _linear_iterations(linear),
+        feasible=_feasible(problem, x, ctx),
+    )  # fmt: skip
 
 
 def _inner_rtol(cfg: SolverConfig, last: bool, prev_err: float) -> float | None:

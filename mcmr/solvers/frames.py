@@ -71,9 +71,10 @@ def row_space_bases(lin: BoneLinearisation, extra: FrameRows | None = None) -> n
     return Y
 
 
-DEPENDENT_TOL = 1e-6
+DEPENDENT_TOL = 1e-4
 """An extra row whose part outside the span of its frame's bone rows and earlier extra rows is
-smaller than this fraction of its norm is dependent on them, and dropped."""
+smaller than this fraction of its norm is dependent on them, and dropped (the schur solver's
+preconditioner calls a frame singular below about 1e-5)."""
 
 
 def independent_rows(
