@@ -44,7 +44,9 @@ class Method:
             closest approach whatever its distance.
         lift: no character rises above its scaled source height over the floor: on every
             frame, the joint of each character that is lowest in the source stays at most
-            ``lift_margin`` (m) above its source height scaled about the floor (inequality).
+            ``lift_margin`` (m) above its source height scaled about the floor (inequality);
+            with ``lift_height`` (m), only on the frames where that joint is at most this high
+            above the floor in the source (a carried or jumping character may be lifted).
         touch: bone pairs of different characters may come as close as their axes are in the
             source (touching hands, a body on a back), where that is closer than their capsule
             radii (``collisions``): touch is not penetration.
@@ -74,6 +76,7 @@ class Method:
     contact_distance: float = 0.13
     lift: bool = False
     lift_margin: float = 0.01
+    lift_height: float | None = None
     touch: bool = False
     curvature_after: int | None = None
     anchor_weight: float = 0.0
@@ -105,6 +108,8 @@ class Method:
                 f"{list(self.anchor_distance)}"
             )
         self.anchor_distance = (near, far)
+        if self.lift_height is not None and not (0 < self.lift_height < 100):
+            raise ConfigError(f"method.lift_height must be null or > 0 m, got {self.lift_height!r}")
         for key in (
             "slide_weight", "interaction_weight", "contact_distance", "lift_margin", "anchor_weight"
         ):  # fmt: skip

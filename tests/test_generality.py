@@ -321,3 +321,23 @@ def test_skeleton_auto_on_asf_is_cmu_mb(data_dir):
     np.testing.assert_array_equal(ascene.positions, scene.positions)
     got = complete_skeleton(auto.skeleton, ascene)
     assert got.knees == ["LeftLeg", "RightLeg"] and got.elbows == ["LeftForeArm", "RightForeArm"]
+
+
+def test_lift_bound_only_where_the_character_is_on_the_ground():
+    """A character carried or in the air in the source (its lowest joint more than
+    ``lift_height`` above the floor) may be lifted by another: no bound on those frames."""
+    from mcmr.motion import Motion
+    from mcmr.scene import Character, make_scene
+    from mcmr.solve.constraints import LiftConstraint
+
+    scene = two_sticks(n=6)
+    b = scene.characters[1].motion
+    up = b.positions.copy()
+    up[3:, :, 1] += 0.5  # B off the ground from frame 3 on
+    scene = make_scene([scene.characters[0], Character("B", Motion(b.skeleton, up, b.fps))])
+    every = LiftConstraint(scene, 0.0, 0.01, None)
+    grounded = LiftConstraint(scene, 0.0, 0.01, None, height=0.3)
+    lowest_b = (up[..., 1].min(axis=1) <= 0.3).sum()
+    assert len(every.f) == 2 * scene.n_frames
+    assert len(grounded.f) == scene.n_frames + lowest_b  # A on every frame, B where grounded
+    assert set(grounded.f[scene.character[grounded.j] == 1]) == set(range(3))

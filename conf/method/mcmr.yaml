@@ -18,6 +18,7 @@ interaction_weight: 100.0
 contact_distance: 0.13  # end effectors in contact: closer than this fraction of the span (0.27 m at 1.7 m tall)
 lift: true            # no character above its scaled source height over the floor (inequality)
 lift_margin: 0.01     # metres above the scaled source height allowed
+lift_height: 0.3      # ...on the frames where the lowest source joint is this close to the floor
 touch: true           # bones touching in the source may stay as close as there (no collision row)
 anchor_weight: 1.0    # an unscaled character away from the others stays its source (pull per joint)
 anchor_distance: [0.3, 0.8]  # metres to the nearest other character: no pull below, full pull above

@@ -172,17 +172,30 @@ class LiftConstraint(Constraint):
     ``y <= max(floor + s_c (y_src - floor), floor) + margin``, rows for the active (frame,
     character) pairs (active set as for the floor). A bound on the lowest source joint bounds
     the lowest output joint: ``min_j y_j <= y_{j*}``. Planted joints (held by their contact
-    row) are left out."""
+    row) are left out, and, with ``height``, frames where the character's lowest source joint
+    is more than ``height`` above the floor (carried, or in the air: another character may
+    have to lift it, as a giant's back lifts the person it carries)."""
 
     name = "lift"
 
-    def __init__(self, scene: Scene, floor: float, margin: float, skip: np.ndarray | None) -> None:
+    def __init__(
+        self,
+        scene: Scene,
+        floor: float,
+        margin: float,
+        skip: np.ndarray | None,
+        height: float | None = None,
+    ) -> None:
         y = scene.positions[..., UP_AXIS]  # (n, m)
         f_all, j_all = [], []
         for c in range(scene.n_characters):
             sl = scene.joint_slice(c)
             low = sl.start + np.argmin(y[:, sl], axis=1)
-            f_all.append(np.arange(scene.n_frames))
+            frames = np.arange(scene.n_frames)
+            if height is not None:  # only where the character is on the ground in the source
+                on = y[frames, low] - floor <= height
+                frames, low = frames[on], low[on]
+            f_all.append(frames)
             j_all.append(low)
         f, j = np.concatenate(f_all), np.concatenate(j_all)
         if skip is not None:

@@ -158,7 +158,9 @@ def build_problem(
     if method.floor:
         constraints.append(FloorConstraint(scene.n_frames, scene.n_joints, floor_height, planted))
     if method.lift:
-        constraints.append(LiftConstraint(scene, floor_height, method.lift_margin, planted))
+        constraints.append(
+            LiftConstraint(scene, floor_height, method.lift_margin, planted, method.lift_height)
+        )
     if _collisions_on(method, extras, scene.n_characters):
         constraints.append(CollisionConstraint(scene, extras.radius, method.touch))
     Q, _ = assemble([t.quad for t in terms])
