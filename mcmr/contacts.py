@@ -28,7 +28,7 @@ class FootContactSpec:
     height_off: float = 0.05
     speed_on: float = 0.3
     speed_off: float = 0.5
-    min_frames: int = 3
+    min_duration: float = 0.05
 
     def validate(self, key: str = "skeleton.foot_contact") -> None:
         for name in ("height_on", "height_off", "speed_on", "speed_off"):
@@ -43,26 +43,38 @@ class FootContactSpec:
             raise ConfigError(
                 f"{key}.speed_off ({self.speed_off}) must be >= speed_on ({self.speed_on})"
             )
-        if self.min_frames < 1:
-            raise ConfigError(f"{key}.min_frames must be >= 1, got {self.min_frames}")
+        if not (np.isfinite(self.min_duration) and 0 <= self.min_duration < 10):
+            raise ConfigError(
+                f"{key}.min_duration must be in [0, 10) seconds, got {self.min_duration!r}"
+            )
 
 
-def planted(heights: np.ndarray, speeds: np.ndarray, spec: FootContactSpec) -> np.ndarray:
-    """(n, J) planted flags from heights above each joint's sole (n, J) and speeds (n, J).
+def min_frames(spec: FootContactSpec, fps: float) -> int:
+    """Frames a stance must last at ``fps``: ``spec.min_duration`` seconds (3 frames at the
+    60 fps of the shipped sequences, 2 at 30, 6 at 120), at least 1."""
+    return max(1, int(np.ceil(spec.min_duration * fps - 1e-9)))
 
-    Runs shorter than ``spec.min_frames`` are dropped (a touch is not a stance).
+
+def planted(
+    heights: np.ndarray, speeds: np.ndarray, spec: FootContactSpec, fps: float = 60.0
+) -> np.ndarray:
+    """(n, J) planted flags from heights above each joint's sole (n, J) and speeds (n, J) at
+    ``fps`` frames per second.
+
+    Runs shorter than ``spec.min_duration`` are dropped (a touch is not a stance).
     """
     n, J = heights.shape
     on = (heights <= spec.height_on) & (speeds <= spec.speed_on)
     off = (heights > spec.height_off) | (speeds > spec.speed_off)
     out = np.zeros((n, J), dtype=bool)
+    shortest = min_frames(spec, fps)
     state = on[0].copy()
     for i in range(n):
         state = (state & ~off[i]) | on[i]
         out[i] = state
     for j in range(J):
         for a, b in stances(out[:, j]):
-            if b - a < spec.min_frames:
+            if b - a < shortest:
                 out[a:b, j] = False
     return out
 
@@ -87,4 +99,4 @@ def source_contacts(
         # or lifts is planted on its last still frame)
         v[1:-1] = np.minimum(step[:-1], step[1:])
         v[0], v[-1] = step[0], step[-1]
-    return planted(h, v, spec)
+    return planted(h, v, spec, fps)

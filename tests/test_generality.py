@@ -341,3 +341,16 @@ def test_lift_bound_only_where_the_character_is_on_the_ground():
     assert len(every.f) == 2 * scene.n_frames
     assert len(grounded.f) == scene.n_frames + lowest_b  # A on every frame, B where grounded
     assert set(grounded.f[scene.character[grounded.j] == 1]) == set(range(3))
+
+
+def test_a_run_that_does_not_converge_says_what_holds_it(data_dir):
+    from mcmr.errors import ConvergenceError
+
+    over = ["sequence=high_five", "method=mcmr", "target.scales=[2.0,1.0]", *SHORT,
+            "solver.max_iter=1", "method.curvature_after=null"]  # fmt: skip
+    run, scene = _run(data_dir, *over)
+    with pytest.raises(ConvergenceError) as e:
+        solve(run, scene)
+    msg = str(e.value)
+    assert "at frame" in msg and "the constraints that hold it" in msg
+    assert "planted foot A/" in msg or "planted foot B/" in msg  # named by character and joint

@@ -18,7 +18,7 @@ from mcmr.targets import target_lengths
 
 
 def test_planted_feet_with_hysteresis():
-    spec = FootContactSpec(["Foot"], 0.03, 0.05, 0.3, 0.5, min_frames=1)
+    spec = FootContactSpec(["Foot"], 0.03, 0.05, 0.3, 0.5, min_duration=0.0)
     h = np.array([0.00, 0.02, 0.04, 0.04, 0.06, 0.04, 0.02, 0.00, 0.00, 0.01])[:, None]
     v = np.array([0.10, 0.10, 0.40, 0.10, 0.10, 0.10, 0.10, 0.60, 0.10, 0.10])[:, None]
     got = planted(h, v, spec)[:, 0]
@@ -27,9 +27,12 @@ def test_planted_feet_with_hysteresis():
     want = [1, 1, 1, 1, 0, 0, 1, 0, 1, 1]
     assert got.astype(int).tolist() == want
     assert stances(got) == [(0, 4), (6, 7), (8, 10)]
-    # a touch shorter than min_frames is not a stance
-    three = planted(h, v, FootContactSpec(["Foot"], 0.03, 0.05, 0.3, 0.5, min_frames=3))[:, 0]
+    # a touch shorter than min_duration is not a stance: 0.05 s is 3 frames at 60 fps, 2 at 30
+    spec3 = FootContactSpec(["Foot"], 0.03, 0.05, 0.3, 0.5, min_duration=0.05)
+    three = planted(h, v, spec3, fps=60.0)[:, 0]
     assert three.astype(int).tolist() == [1, 1, 1, 1, 0, 0, 0, 0, 0, 0]
+    two = planted(h, v, spec3, fps=30.0)[:, 0]
+    assert two.astype(int).tolist() == [1, 1, 1, 1, 0, 0, 0, 0, 1, 1]
 
 
 def test_foot_contact_thresholds_are_checked():
@@ -58,7 +61,7 @@ def _sticks_pushed_together():
     return make_scene(chars)
 
 
-FOOT = FootContactSpec(["Foot"], 0.03, 0.05, 5.0, 6.0, min_frames=2)
+FOOT = FootContactSpec(["Foot"], 0.03, 0.05, 5.0, 6.0, min_duration=2 / 30)  # 2 frames at 30 fps
 MCMR = Method("mcmr", "knn", True, "MCMR", "scaled_previous", "one", True, True, True, 100.0, False)
 
 

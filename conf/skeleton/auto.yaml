@@ -32,11 +32,11 @@ capsule_radius:
   hand: 0.03
 # Planted feet of the source (method=mcmr holds them on the scaled floor): heights in metres
 # above the joint's lowest height in the clip, horizontal speeds in m/s, with hysteresis
-# (mcmr/contacts.py); a stance shorter than min_frames is ignored.
+# (mcmr/contacts.py); a stance shorter than min_duration (seconds) is ignored.
 foot_contact:
   joints: []
   height_on: 0.03
   height_off: 0.05
   speed_on: 0.3
   speed_off: 0.5
-  min_frames: 3
+  min_duration: 0.05

@@ -216,7 +216,9 @@ def retarget(
             f"the outer iteration did not converge after {cfg.max_iter} iterations at the final "
             f"step: relative bone error {sol.bone_err:.3g} (tol {cfg.tol:g}; {where}), KKT "
             f"residual {sol.kkt:.3g} (solver.kkt_tol {cfg.kkt_tol:g}), contact/floor/collision "
-            f"violation {sol.violation:.3g} m (raise solver.max_iter? contradictory contacts?)",
+            f"violation {sol.violation:.3g} m"
+            + (f"; {sol.diagnosis}" if sol.diagnosis else "")
+            + " (raise solver.max_iter? contradictory contacts?)",
             stats,
         )
     return RetargetResult(sol.x, stats, meshes)

@@ -102,6 +102,19 @@ class Constraint:
         """Largest violation at ``x`` (n, m, 3), metres (0 if satisfied)."""
         raise NotImplementedError
 
+    def frame_violation(self, x: np.ndarray, ctx: StepContext) -> np.ndarray:
+        """(n,) largest violation per frame, metres."""
+        return np.zeros(x.shape[0])
+
+    def describe(self, frame: int, scene: Scene, ctx: StepContext) -> list[str]:
+        """This constraint's rows at ``frame``, in words (for an error that says what holds a
+        frame that does not converge)."""
+        return []
+
+
+def _who(scene: Scene, j: int) -> str:
+    return f"{scene.characters[scene.character[j]].name}/{scene.joint_names[j]}"
+
 
 def _unit_rows(m: int, joints: np.ndarray, axis: int) -> np.ndarray:
     A = np.zeros((len(joints), 3 * m))
@@ -133,6 +146,18 @@ class ContactConstraint(Constraint):
             return 0.0
         return float(np.abs(x[self.f, self.j, UP_AXIS] - self.targets(ctx)).max())
 
+    def frame_violation(self, x, ctx):
+        out = np.zeros(x.shape[0])
+        if len(self.f):
+            np.maximum.at(out, self.f, np.abs(x[self.f, self.j, UP_AXIS] - self.targets(ctx)))
+        return out
+
+    def describe(self, frame, scene, ctx):
+        on = self.f == frame
+        h = self.targets(ctx)[on]
+        pairs = zip(self.j[on], h, strict=True)
+        return [f"planted foot {_who(scene, j)} held at {v:.3f} m" for j, v in pairs]
+
 
 class FloorConstraint(Constraint):
     """No joint below the floor: ``y >= floor``, rows for the active (frame, joint) pairs.
@@ -163,6 +188,13 @@ class FloorConstraint(Constraint):
 
     def violation(self, x, ctx):
         return float(max(0.0, (self.floor - x[..., UP_AXIS]).max()))
+
+    def frame_violation(self, x, ctx):
+        return np.maximum(0.0, (self.floor - x[..., UP_AXIS]).max(axis=1))
+
+    def describe(self, frame, scene, ctx):
+        js = np.flatnonzero(self.active[frame])
+        return [f"{_who(scene, j)} on the floor" for j in js]
 
 
 class LiftConstraint(Constraint):
@@ -226,6 +258,20 @@ class LiftConstraint(Constraint):
         if not len(self.f):
             return 0.0
         return float(max(0.0, (x[self.f, self.j, UP_AXIS] - self.bounds(ctx)).max()))
+
+    def frame_violation(self, x, ctx):
+        out = np.zeros(x.shape[0])
+        if len(self.f):
+            np.maximum.at(
+                out, self.f, np.maximum(0.0, x[self.f, self.j, UP_AXIS] - self.bounds(ctx))
+            )
+        return out
+
+    def describe(self, frame, scene, ctx):
+        on = (self.f == frame) & self.active
+        h = self.bounds(ctx)[on]
+        return [f"{_who(scene, j)} held down at {v:.3f} m (no lift above the source)"
+                for j, v in zip(self.j[on], h, strict=True)]  # fmt: skip
 
 
 TOUCH_MIN = 0.005
@@ -328,3 +374,16 @@ class CollisionConstraint(Constraint):
             return 0.0
         *_, d, rr = self._geometry(x, ctx)
         return float(max(0.0, (rr - d).max(initial=0.0)))
+
+    def frame_violation(self, x, ctx):
+        out = np.zeros(x.shape[0])
+        if len(self.ia):
+            f, _, _, _, _, d, rr = self._geometry(x, ctx)
+            np.maximum.at(out, f, np.maximum(0.0, rr - d))
+        return out
+
+    def describe(self, frame, scene, ctx):
+        ks = np.flatnonzero(self.active[frame])
+        b = self.bones
+        return [f"{_who(scene, b[self.ia[k], 0])} kept clear of {_who(scene, b[self.ib[k], 0])}"
+                for k in ks]  # fmt: skip

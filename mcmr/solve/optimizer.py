@@ -174,8 +174,46 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
     name = linear.name + ("+sqp" if sqp is not None else "")
     return Solution(
         x, iters, err, kkt, viol, step_errors, rows, name, 1, _linear_iterations(linear),
-        feasible=_feasible(problem, x, ctx),
+        feasible=_feasible(problem, x, ctx), diagnosis=diagnose(problem, x, ctx),
     )  # fmt: skip
+
+
+def diagnose(problem: Problem, x: np.ndarray, ctx: StepContext, most: int = 6) -> str:
+    """In words, why a final step did not converge: the constraints violated (by how much, at
+    which frames) and, at the frame with the worst bone, what holds it there."""
+    sc = problem.scene
+    out = []
+    for con in problem.constraints:
+        v = con.frame_violation(x, ctx)
+        bad = np.flatnonzero(v > con.tolerance)
+        if len(bad):
+            f = int(bad[np.argmax(v[bad])])
+            out.append(
+                f"{con.name} violated by up to {1e3 * v[f]:.2g} mm on {len(bad)} frame(s) "
+                f"({_frames(bad)}; worst {f})"
+            )
+    err = relative_bone_error(x, sc.bones, ctx.lengths)
+    f, b = np.unravel_index(int(np.argmax(err)), err.shape)
+    held = [d for con in problem.constraints for d in con.describe(int(f), sc, ctx)]
+    bone = f"{sc.characters[sc.bone_character[b]].name}/{sc.joint_names[sc.bones[b, 0]]}"
+    text = f"at frame {f}, where bone {bone} is {err[f, b]:.2g} off, "
+    if held:
+        extra = f" and {len(held) - most} more" if len(held) > most else ""
+        text += "the constraints that hold it: " + "; ".join(held[:most]) + extra
+    else:
+        text += "no contact, floor, lift or collision row holds the frame"
+    return "; ".join([*out, text])
+
+
+def _frames(f: np.ndarray) -> str:
+    """Frame numbers as ranges: '3-7, 12'."""
+    runs, start = [], int(f[0])
+    for a, b in zip(f[:-1], f[1:], strict=True):
+        if b != a + 1:
+            runs.append(f"{start}-{a}" if a > start else f"{start}")
+            start = int(b)
+    runs.append(f"{start}-{f[-1]}" if f[-1] > start else f"{start}")
+    return ", ".join(runs[:5]) + (" ..." if len(runs) > 5 else "")
 
 
 def _inner_rtol(cfg: SolverConfig, last: bool, prev_err: float) -> float | None:

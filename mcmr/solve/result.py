@@ -41,6 +41,8 @@ class Solution:
         linear_iterations: conjugate-gradient iterations of an iterative linear solver
             (``schur``), summed over the linearisations (0 for the direct solvers).
         feasible: every constraint holds to its own tolerance (``Constraint.tolerance``).
+        diagnosis: where the final step did not converge, why in words (violated constraints,
+            what holds the worst frame; :func:`mcmr.solve.optimizer.diagnose`).
     """
 
     x: np.ndarray
@@ -54,6 +56,7 @@ class Solution:
     groups: int = 1
     linear_iterations: int = 0
     feasible: bool = True
+    diagnosis: str = ""
 
     @staticmethod
     def combine(parts: list[Solution], x: np.ndarray) -> Solution:
@@ -70,4 +73,5 @@ class Solution:
             sum(p.groups for p in parts),
             sum(p.linear_iterations for p in parts),
             all(p.feasible for p in parts),
+            "; ".join(p.diagnosis for p in parts if p.diagnosis),
         )
