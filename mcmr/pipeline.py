@@ -222,8 +222,8 @@ def approach_shift(scene: Scene, overlap: float) -> np.ndarray:
     leaf = np.ones(scene.n_joints, bool)
     leaf[scene.parents[scene.parents >= 0]] = False
     body = scene.bones[~leaf[scene.bones[:, 0]]]
-    ca, cb = scene.character[body[:, 0]], scene.character[body[:, 0]]
-    ba, bb = body[ca == 0], body[cb == scene.n_characters - 1]
+    owner = scene.character[body[:, 0]]
+    ba, bb = body[owner == 0], body[owner == scene.n_characters - 1]
     P = scene.positions
 
     def closest(shift: float) -> float:
