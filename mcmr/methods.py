@@ -58,6 +58,10 @@ class Method:
         curvature_after: a final step not converged after this many linearisations goes on
             with SQP steps: the bones' curvature (their multipliers, clipped at zero) added to
             the energy, solved by the exact banded solver (None: never; the paper's iteration).
+        merit: a step the bone-error backtracking would cut to a quarter or less is judged
+            instead by an exact-penalty merit function (energy plus multiplier-weighted bone
+            and constraint violations), and taken where that falls (:mod:`mcmr.solve.merit`;
+            False: the paper's monotone backtracking alone).
     """
 
     name: str = "db_ws"
@@ -79,6 +83,7 @@ class Method:
     lift_height: float | None = None
     touch: bool = False
     curvature_after: int | None = None
+    merit: bool = False
     anchor_weight: float = 0.0
     anchor_distance: tuple[float, float] = (0.3, 0.8)
 

@@ -354,3 +354,59 @@ def test_a_run_that_does_not_converge_says_what_holds_it(data_dir):
     msg = str(e.value)
     assert "at frame" in msg and "the constraints that hold it" in msg
     assert "planted foot A/" in msg or "planted foot B/" in msg  # named by character and joint
+
+
+def test_merit_function_known_answer():
+    """phi = energy where bones and constraints hold; each bone off by delta adds twice its
+    multiplier's magnitude times delta."""
+    from mcmr.mesh import build_meshes
+    from mcmr.methods import Method
+    from mcmr.solve.merit import NU, Merit
+    from mcmr.solve.problem import build_problem
+    from mcmr.solvers.base import KKTSolution
+
+    scene = two_sticks(n=4)
+    n, m, B = scene.n_frames, scene.n_joints, len(scene.bones)
+    meshes, _ = build_meshes(scene.positions, "knn", 4)
+    problem = build_problem(
+        scene, meshes, scene.source_lengths, np.ones((m, 3)), Method(), SolverConfig(), 0.0
+    )
+    ctx = problem.context(1, 1)
+    rng = np.random.default_rng(0)
+    c = rng.standard_normal(3 * m * n)
+    lam = rng.standard_normal(n * B)
+    phi = Merit(problem, c, ctx, KKTSolution(np.zeros(3 * m * n), lam, np.zeros((n, 0))))
+    x = scene.positions.copy()
+    xf = x.ravel()
+    energy = 0.5 * xf @ (problem.Q @ xf) - c @ xf
+    assert phi(x) == pytest.approx(energy, rel=1e-12)
+    # frame 2: a leaf joint moved 1 cm further along its bone
+    b = next(i for i, (j, _) in enumerate(scene.bones) if j not in scene.bones[:, 1])
+    ja, jb = scene.bones[b]
+    u = x[2, ja] - x[2, jb]
+    x[2, ja] += 0.01 * u / np.linalg.norm(u)
+    xf = x.ravel()
+    energy = 0.5 * xf @ (problem.Q @ xf) - c @ xf
+    assert phi(x) == pytest.approx(energy + NU * abs(lam[2 * B + b]) * 0.01, rel=1e-9)
+
+
+def test_merit_steps_where_backtracking_creeps(data_dir):
+    """high_five with A at 4.0x: every full step of the final morph step swings the partner's
+    forearm round and is cut to 1/16 by the monotone backtracking (56 linearisations); with
+    the merit function (mcmr's default) the same solution quality in 31."""
+    run, scene = _run(data_dir, "sequence=high_five", "method=mcmr", "target.scales=[4.0,1.0]")
+    assert run.method.merit
+    result, lengths = solve(run, scene)
+    assert result.stats["converged"] and result.stats["bone_err_max"] < 1e-6
+    assert result.stats["iterations"] <= 40
+    q = quality_metrics(run, scene, result, lengths)
+    assert all(_accept(pd.Series({**result.stats, **q, "scales": "4,1"})).values())
+
+
+@pytest.mark.slow
+def test_without_merit_steps_backtracking_creeps(data_dir):
+    """The same case with the paper's monotone backtracking alone: 56 linearisations."""
+    run, scene = _run(data_dir, "sequence=high_five", "method=mcmr", "target.scales=[4.0,1.0]",
+                      "method.merit=false")  # fmt: skip
+    result, _ = solve(run, scene)
+    assert result.stats["converged"] and result.stats["iterations"] > 45

@@ -23,4 +23,5 @@ touch: true           # bones touching in the source may stay as close as there 
 anchor_weight: 1.0    # an unscaled character away from the others stays its source (pull per joint)
 anchor_distance: [0.3, 0.8]  # metres to the nearest other character: no pull below, full pull above
 curvature_after: 20   # a final step not converged in 20 linearisations goes on with SQP steps
+merit: true           # steps backtracking would cut hard are judged by a merit function instead
 pin_weight: 0.1       # roots held closer to their (height-scaled) source paths than solver's 0.01

@@ -7,6 +7,7 @@
 - :mod:`~mcmr.solve.problem`: a method's terms and constraints in lists, the Hessian built once.
 - :mod:`~mcmr.solve.optimizer`: the morph steps and linearisations, backtracking, active sets
   and the stopping test; the linear solvers are :mod:`mcmr.solvers`.
+- :mod:`~mcmr.solve.merit`: the merit function that judges steps backtracking would cut hard.
 - :mod:`~mcmr.solve.strategies`: independent groups of characters and temporal windows.
 - :mod:`~mcmr.solve.baseline`: the single-character baseline (SCMR).
 - :mod:`~mcmr.solve.api`: :func:`retarget`, the public entry point.

@@ -3,9 +3,10 @@
 Per linearisation the bone lengths are linearised at the iterate, every constraint gives its
 rows at the iterate, the linear solver solves the equality-constrained QP, inequality
 constraints take their multipliers back (active set), and a step that raised the bone error is
-shortened (backtracking). The final step stops when the bones are within ``tol``, every
-constraint is met to ``VIOLATION_TOL`` and the iterate is stationary (relative KKT residual on
-the exact constraints below ``kkt_tol``).
+shortened (backtracking), or, with ``method.merit``, judged by a merit function where
+backtracking would cut it hard (:mod:`mcmr.solve.merit`). The final step stops when the bones
+are within ``tol``, every constraint is met to ``VIOLATION_TOL`` and the iterate is stationary
+(relative KKT residual on the exact constraints below ``kkt_tol``).
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import numpy as np
 from mcmr.energy import linearise_bones, relative_bone_error
 from mcmr.errors import DependentRowsError, LinearSolveError, SolverError
 from mcmr.solve.constraints import stack_rows
+from mcmr.solve.merit import MAX_STEPS as MERIT_MAX_STEPS
+from mcmr.solve.merit import merit_step
 from mcmr.solve.problem import Problem
 from mcmr.solve.result import Solution
 from mcmr.solve.settings import DIVERGENCE_ERR, SolverConfig, resolve_kind
@@ -104,6 +107,7 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
         c = problem.rhs(ctx, x)
         budget = cfg.max_iter if ctx.last else cfg.iters_per_step
         prev = float("inf")
+        merit_steps = 0
         # a step's first linearisation must not leave the bones worse than not moving at all
         start = float(relative_bone_error(x, sc.bones, ctx.lengths).max())
         for _ in range(budget):
@@ -156,7 +160,13 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
             err = float(relative_bone_error(xn, sc.bones, ctx.lengths).max())
             if cfg.backtrack and err > min(prev, max(start, cfg.tol)):
                 ref = prev if np.isfinite(prev) else max(start, cfg.tol)
-                xn, err = _backtrack(x, xn, err, ref, sc.bones, ctx.lengths)
+                taken = None
+                if problem.merit and np.isfinite(prev) and merit_steps < MERIT_MAX_STEPS:
+                    taken = merit_step(problem, x, xn, ref, c, ctx, sol)
+                if taken is not None:  # a step the merit function accepts (mcmr.solve.merit)
+                    (xn, err), merit_steps = taken, merit_steps + 1
+                else:
+                    xn, err = _backtrack(x, xn, err, ref, sc.bones, ctx.lengths)
             x, prev = xn, err
             if not np.isfinite(err) or err > DIVERGENCE_ERR:
                 raise SolverError(

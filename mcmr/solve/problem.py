@@ -85,6 +85,7 @@ class Problem:
     Q: sp.csc_matrix
     floor_height: float
     curvature_after: int | None = None
+    merit: bool = False
 
     def context(self, step: int, n_steps: int) -> StepContext:
         """Bone lengths, size factors and root targets of morph step ``step``."""
@@ -166,5 +167,5 @@ def build_problem(
     Q, _ = assemble([t.quad for t in terms])
     return Problem(
         scene, np.asarray(lengths, float), terms, constraints, Q, floor_height,
-        method.curvature_after,
+        method.curvature_after, method.merit,
     )  # fmt: skip
