@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 
 from mcmr.compose import compose_run_config, conf_dir, with_searchpath  # noqa: F401
-from mcmr.errors import McmrError
+from mcmr.errors import ConfigError, McmrError
 
 log = logging.getLogger("mcmr")
 
@@ -76,6 +76,7 @@ def _run_hydra(args: list[str]) -> int:
 
     args = with_searchpath(args)  # the user's own configs (mcmr sequence add) on the search path
     check_overrides(args)  # our own error for an unknown method, sequence, ... (no output made)
+    _check_output_dirs(args)
     SweepOutcome.last = None
     saved = sys.argv
     sys.argv = ["mcmr run", *args]
@@ -92,6 +93,19 @@ def _run_hydra(args: list[str]) -> int:
         if sweep["failed"] or sweep["incomplete"]:
             return 1
     return 1 if failed else 0
+
+
+def _check_output_dirs(args: list[str]) -> None:
+    """An output directory (``hydra.run.dir``, ``hydra.sweep.dir``) below a file is our error,
+    before Hydra tries to create it."""
+    for a in args:
+        key, sep, value = a.lstrip("+~").partition("=")
+        if not sep or key not in ("hydra.run.dir", "hydra.sweep.dir") or "${" in value:
+            continue
+        p = Path(value)
+        for q in (p, *p.parents):
+            if q.exists() and not q.is_dir():
+                raise ConfigError(f"{key}={value}: {q} is a file, not a directory")
 
 
 def _data(args: list[str]) -> int:
@@ -289,6 +303,10 @@ def main(argv: list[str] | None = None) -> int:
             return _view(rest)
     except McmrError as e:
         print(f"mcmr {cmd}: error: {e}", file=sys.stderr)
+        return 1
+    except OSError as e:  # the file system said no (a directory where a file goes, a full disk)
+        where = f"{e.filename}" + (f" -> {e.filename2}" if e.filename2 else "")
+        print(f"mcmr {cmd}: error: {where or 'file system'}: {e.strerror or e}", file=sys.stderr)
         return 1
     print(f"mcmr: unknown command {cmd!r}\n\n{USAGE.strip()}", file=sys.stderr)
     return 2

@@ -15,6 +15,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from mcmr.checks import is_number, is_positive
 from mcmr.contacts import FootContactSpec
 from mcmr.conventions import HANDEDNESS, UP_AXES
 from mcmr.errors import ConfigError
@@ -25,8 +26,15 @@ from mcmr.solve.settings import SolverConfig
 from mcmr.stiffness import STIFFNESS_CLASSES
 from mcmr.threads import DEFAULT_BLAS_THREADS
 
-SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
-"""Names that become file names (characters): no path separators, no dots."""
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
+"""Names that become file names (sequences, characters): no path separators, no dots, no
+white space; always used with ``fullmatch`` (``$`` would let a trailing newline through)."""
+
+
+def is_safe_name(name: object) -> bool:
+    """True if ``name`` is a string of letters, digits, '_' and '-' (at most 64, starting
+    with a letter or digit): what may become a file name."""
+    return isinstance(name, str) and SAFE_NAME.fullmatch(name) is not None
 
 
 @dataclass
@@ -64,15 +72,15 @@ class CharacterFile:
 
     def validate(self) -> None:
         key0 = f"sequence.characters[{self.name}]"
-        if not SAFE_NAME.match(self.name):
+        if not is_safe_name(self.name):
             raise ConfigError(
                 f"sequence.characters: name {self.name!r} must be letters, digits, '_' or '-' "
                 f"(at most 64; it names the exported files)"
             )
         for key in ("unit", "source_fps"):
             v = getattr(self, key)
-            if v is not None and not v > 0:
-                raise ConfigError(f"{key0}.{key} must be > 0, got {v}")
+            if v is not None and not is_positive(v):
+                raise ConfigError(f"{key0}.{key} must be a finite number > 0, got {v}")
         if self.start is not None and self.start < 0:
             raise ConfigError(f"{key0}.start must be >= 0, got {self.start}")
         if self.offset is not None and (
@@ -161,19 +169,26 @@ class SequenceConfig:
     variant: VariantConfig = field(default_factory=VariantConfig)
 
     def validate(self) -> None:
+        if not is_safe_name(self.name):
+            raise ConfigError(
+                f"sequence.name {self.name!r} must be letters, digits, '_' or '-' (at most 64, "
+                "starting with a letter or digit; it names the report's files)"
+            )
         self.variant.validate()
         for key in ("interaction_threshold", "contact_threshold"):
             v = getattr(self, key)
-            if v is not None and not v > 0:
-                raise ConfigError(f"sequence.{key} must be null or > 0 metres, got {v}")
+            if v is not None and not is_positive(v):
+                raise ConfigError(
+                    f"sequence.{key} must be null or a finite number > 0 metres, got {v}"
+                )
         if self.loop_to is not None and self.loop_to < 2:
             raise ConfigError(f"sequence.loop_to must be null or >= 2 frames, got {self.loop_to}")
         if len(self.characters) < 1:
             raise ConfigError(f"sequence.characters of {self.name!r} is empty")
         for c in self.characters:
             c.validate()
-        if self.unit <= 0:
-            raise ConfigError(f"sequence.unit must be > 0, got {self.unit}")
+        if not is_positive(self.unit):
+            raise ConfigError(f"sequence.unit must be a finite number > 0, got {self.unit}")
         for key, v in [("sequence.up_axis", self.up_axis)] + [
             (f"sequence.characters[{c.name}].up_axis", c.up_axis) for c in self.characters
         ]:
@@ -184,8 +199,8 @@ class SequenceConfig:
         ]:
             if v is not None and v not in HANDEDNESS:
                 raise ConfigError(f"{key} must be one of {HANDEDNESS}, got {v!r}")
-        if self.fps is not None and self.fps <= 0:
-            raise ConfigError(f"sequence.fps must be > 0, got {self.fps}")
+        if self.fps is not None and not is_positive(self.fps):
+            raise ConfigError(f"sequence.fps must be a finite number > 0, got {self.fps}")
         if self.start < 0 or (self.stop is not None and self.stop <= self.start):
             raise ConfigError(
                 f"sequence.start/stop must satisfy 0 <= start < stop, got {self.start}, {self.stop}"
@@ -224,6 +239,10 @@ class SkeletonConfig:
 
     def validate(self) -> None:
         self.foot_contact.validate()
+        if not is_number(self.floor_height):
+            raise ConfigError(
+                f"skeleton.floor_height must be a finite number (m), got {self.floor_height}"
+            )
         for cls, r in self.capsule_radius.items():
             if not (np.isfinite(r) and 0 < r < 10):
                 raise ConfigError(f"skeleton.capsule_radius.{cls} must be in (0, 10) m, got {r!r}")

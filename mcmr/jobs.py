@@ -16,10 +16,13 @@ from typing import Any
 from mcmr.config import RunConfig
 from mcmr.errors import McmrError
 from mcmr.io.atomic import remove_stale_parts, write_json
-from mcmr.pipeline import METRICS_JSON, STATUS_JSON, run_to_dir, write_failure
+from mcmr.pipeline import METRICS_JSON, OUTPUT_NPZ, STATUS_JSON, run_to_dir, write_failure
 from mcmr.scene import Scene
 
 log = logging.getLogger("mcmr")
+
+STALE_OUTPUTS = (METRICS_JSON, OUTPUT_NPZ)
+"""An earlier run's results, removed when a job starts in the same directory."""
 
 
 @dataclass
@@ -41,9 +44,12 @@ def read_status(out_dir: Path) -> dict[str, Any] | None:
 
 
 def is_complete(out_dir: Path, overrides: list[str]) -> bool:
-    """True if ``out_dir`` holds a successful job with exactly these overrides."""
+    """True if ``out_dir`` holds a successful job with exactly these overrides, its metrics
+    and its positions (``retargeted.npz``)."""
     st = read_status(out_dir)
     if not st or st.get("status") != "ok" or not (out_dir / METRICS_JSON).is_file():
+        return False
+    if not (out_dir / OUTPUT_NPZ).is_file():  # the positions are the job's result
         return False
     try:
         recorded = json.loads((out_dir / METRICS_JSON).read_text()).get("overrides")
@@ -71,6 +77,10 @@ def run_job(
     out.mkdir(parents=True, exist_ok=True)
     remove_stale_parts(out)  # an interrupted earlier attempt's temporary files
     write_json(out / STATUS_JSON, {"status": "running", "overrides": overrides})
+    # then an earlier run's outputs go: a job killed from here on leaves no result that could
+    # pass for its own (and readers refuse a directory whose status is not ok)
+    for name in STALE_OUTPUTS:
+        (out / name).unlink(missing_ok=True)
     try:
         if config_error is not None:
             raise config_error

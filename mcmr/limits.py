@@ -80,7 +80,7 @@ def check_load(limits: Limits, n_frames: int, n_joints: int) -> str | None:
 
 
 def read_limited_text(path: Path, limits: Limits, error: type[FileFormatError]) -> str:
-    """The text of ``path`` (UTF-8, else Latin-1); ``error`` naming it when it is missing,
+    """The text of ``path`` (:func:`decode_text`); ``error`` naming it when it is missing,
     unreadable, or larger than ``limits.max_file_mb`` (checked from ``stat`` before reading, and
     by reading at most one byte more, for a file that grows or misreports its size)."""
 
@@ -104,8 +104,28 @@ def read_limited_text(path: Path, limits: Limits, error: type[FileFormatError]) 
         raise error(str(path), None, f"cannot read: {e.strerror}") from None
     if len(raw) > cap:
         raise too_big(len(raw))
+    return decode_text(raw, str(path), error)
+
+
+def decode_text(raw: bytes, where: str, error: type[FileFormatError]) -> str:
+    """Text of a motion file: UTF-8 (a byte-order mark dropped), UTF-16 with its byte-order
+    mark, else Latin-1; NUL bytes without a UTF-16 mark are an ``error`` that says so (a
+    UTF-16 file without its mark, or not text at all)."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        try:
+            return raw.decode("utf-16")
+        except UnicodeDecodeError:
+            raise error(
+                where, None, "starts with a UTF-16 byte-order mark but is not UTF-16 text"
+            ) from None
+    if b"\x00" in raw[:4096]:
+        raise error(
+            where, None,
+            "holds NUL bytes: not a text file, or UTF-16/UTF-32 text without a byte-order mark "
+            "(save it as UTF-8)",
+        )  # fmt: skip
     try:
-        return raw.decode("utf-8")
+        return raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         return raw.decode("latin-1")
 

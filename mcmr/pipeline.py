@@ -483,7 +483,8 @@ def write_outputs(out_dir: Path, scene: Scene, result: RetargetResult, metrics: 
 
 def read_outputs(run_dir: str | os.PathLike) -> dict[str, Any]:
     """A finished job's ``retargeted.npz`` arrays, and its ``metrics.json`` as ``metrics``
-    ({} when absent). A missing directory, a failed job (its error quoted) or one without
+    ({} when absent). A missing directory, a failed job (its error quoted), one whose
+    ``status.json`` is not ``ok`` (running, or killed: its files may be stale) or one without
     outputs is a DataError naming the directory."""
     d = Path(run_dir)
     if not d.is_dir():
@@ -496,10 +497,18 @@ def read_outputs(run_dir: str | os.PathLike) -> dict[str, Any]:
         raise DataError(
             f"{d}: the job failed ({st.get('error_type', 'error')}: {st.get('error', '?')})"
         )
+    if (d / STATUS_JSON).exists() and st.get("status") != "ok":
+        raise DataError(
+            f"{d}: the job has not finished (status {st.get('status', 'unreadable')!r}: still "
+            "running, or killed); its files may be an earlier run's, so nothing is shown"
+        )
     if not (d / OUTPUT_NPZ).is_file():
         raise DataError(f"{d}: not a finished job directory ({OUTPUT_NPZ} is missing)")
-    with np.load(d / OUTPUT_NPZ) as z:
-        out: dict[str, Any] = {k: z[k] for k in z.files}
+    try:
+        with np.load(d / OUTPUT_NPZ) as z:
+            out: dict[str, Any] = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError) as e:  # truncated, empty, not an npz
+        raise DataError(f"{d / OUTPUT_NPZ}: unreadable ({type(e).__name__}: {e})") from None
     try:
         out["metrics"] = json.loads((d / METRICS_JSON).read_text())
     except (OSError, ValueError):

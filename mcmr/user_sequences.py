@@ -7,18 +7,18 @@ path; ``hydra.searchpath=[file://DIR]`` works as well.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from mcmr.checks import is_positive
 from mcmr.compose import conf_dir, user_conf_dir
+from mcmr.config import is_safe_name
 from mcmr.conventions import HANDEDNESS, UP_AXES
 from mcmr.errors import ConfigError
 from mcmr.io.atomic import atomic_write_text
 
-NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 SUFFIXES = (".bvh", ".amc")
 
 
@@ -40,7 +40,7 @@ def add_sequence(
     ``files`` are stored as given: relative paths are looked up in the data directory at run
     time, absolute ones used as they are. ``unit``: metres per file unit (CMU: 0.056444).
     """
-    if not NAME.match(name):
+    if not is_safe_name(name):
         raise ConfigError(
             f"sequence name {name!r}: use letters, digits, '_' and '-' (at most 64), "
             f"starting with a letter or digit"
@@ -60,16 +60,16 @@ def add_sequence(
     if len(names) != len(files) or len(set(names)) != len(names):
         raise ConfigError(f"--names must give {len(files)} distinct character names, got {names}")
     for n in names:
-        if not NAME.match(n):
+        if not is_safe_name(n):
             raise ConfigError(f"character name {n!r}: use letters, digits, '_' and '-'")
     if up_axis not in UP_AXES:
         raise ConfigError(f"--up-axis must be one of {UP_AXES}, got {up_axis!r}")
     if handedness not in HANDEDNESS:
         raise ConfigError(f"--handedness must be one of {HANDEDNESS}, got {handedness!r}")
-    if not (unit > 0):
-        raise ConfigError(f"--unit must be > 0, got {unit}")
-    if fps is not None and not (fps > 0):
-        raise ConfigError(f"--fps must be > 0, got {fps}")
+    if not is_positive(unit):
+        raise ConfigError(f"--unit must be a finite number > 0, got {unit}")
+    if fps is not None and not is_positive(fps):
+        raise ConfigError(f"--fps must be a finite number > 0, got {fps}")
     if contact is not None and len(contact) != 2:
         raise ConfigError(f"--contact takes two joint names (one per character), got {contact}")
     root = Path(out_dir) if out_dir is not None else user_conf_dir()

@@ -64,6 +64,7 @@ def _job(root, i, status, metrics=None, overrides=None, error=None):
     (d / "status.json").write_text(json.dumps(st))
     if metrics is not None:
         (d / "metrics.json").write_text(json.dumps(metrics))
+        (d / "retargeted.npz").write_bytes(b"")  # a job's result (tables read metrics only)
 
 
 @pytest.fixture()

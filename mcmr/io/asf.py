@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from mcmr.checks import is_positive
 from mcmr.errors import AsfAmcError, ConfigError
 from mcmr.limits import Limits, check_load, read_limited_text
 
@@ -278,8 +279,8 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
                     degrees = ut[1].lower() == "deg"
                 elif ut[0] in ("mass", "length"):
                     v = float(_nums(lines, uno, ut[1:], 1, f"{ut[0]} unit")[0])
-                    if v <= 0:
-                        raise lines.fail(uno, f"{ut[0]} unit must be positive, got {v}")
+                    if not is_positive(v):
+                        raise lines.fail(uno, f"{ut[0]} unit must be a finite number > 0, got {v}")
                     if ut[0] == "mass":
                         mass_unit = v
                     else:
@@ -591,7 +592,8 @@ def parse_amc(
 
 
 def find_asf(amc_path: str | Path) -> Path:
-    """The skeleton of ``SS_TT.amc``: ``SS.asf`` beside it, else the only ``.asf`` there."""
+    """The skeleton of ``SS_TT.amc``: ``SS.asf`` beside it, else the only ``.asf`` there
+    unless that one is named for another subject (``20.asf`` beside ``60_01.amc``)."""
     amc = Path(amc_path)
     subject = amc.stem.split("_", 1)[0]
     cand = amc.with_name(f"{subject}.asf")
@@ -599,6 +601,13 @@ def find_asf(amc_path: str | Path) -> Path:
         return cand
     others = sorted(p for p in amc.parent.glob("*") if p.suffix.lower() == ".asf" and p.is_file())
     if len(others) == 1:
+        other = others[0].stem
+        if other != subject and (other.isdigit() or other.split("_", 1)[0].isdigit()):
+            # another subject's skeleton: its bone lengths would be silently wrong
+            raise ConfigError(
+                f"{amc}: no skeleton file {cand.name}; the only one beside it, {others[0].name}, "
+                f"is subject {other}'s, not {subject}'s (give the skeleton file explicitly)"
+            )
         return others[0]
     raise ConfigError(
         f"{amc}: no skeleton file: expected {cand} "

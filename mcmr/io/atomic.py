@@ -69,6 +69,31 @@ def atomic_write(path: Path, write: Callable[[str], Any]) -> Any:
         Path(tmp).unlink(missing_ok=True)
 
 
+def atomic_write_all(items: list[tuple[Path, Callable[[str], Any]]]) -> None:
+    """Every ``write(tmp)`` first, each to a temporary beside its path and flushed; only when
+    all have succeeded are they renamed into place. If any raises, no path is touched and
+    every temporary is removed (a set of files installed all or none, up to the renames)."""
+    temps: list[tuple[str, Path]] = []
+    try:
+        for path, write in items:
+            path = Path(path)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=PART_SUFFIX)
+            os.close(fd)
+            temps.append((tmp, path))
+            os.chmod(tmp, 0o666 & ~process_umask())
+            write(tmp)
+            with open(tmp, "rb+") as f:
+                os.fsync(f.fileno())
+        for tmp, path in temps:
+            os.replace(tmp, path)
+        for parent in {path.parent for _, path in temps}:
+            _fsync_dir(parent)
+    finally:
+        for tmp, _ in temps:
+            Path(tmp).unlink(missing_ok=True)
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically."""
     atomic_write(path, lambda tmp: Path(tmp).write_text(text))

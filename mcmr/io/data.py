@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mcmr.errors import ConfigError, DataError
-from mcmr.io.atomic import atomic_write
+from mcmr.io.atomic import atomic_write_all
 
 DATA_ENV = "MCMR_DATA_DIR"
 DEFAULT_DATA_DIR = "data"
@@ -245,9 +245,17 @@ def fetch(
     looks complete.
     """
     root = resolve_data_dir(data_dir)
+    if root.exists() and not root.is_dir():
+        raise DataError(f"data directory {root} is a file, not a directory")
     out = []
+    pending: list[tuple[Path, Callable[[str], None], str]] = []
     for entry in MANIFEST:
         dest = root / entry.path
+        if dest.is_dir():
+            raise DataError(f"{dest} is a directory, not a file: remove it, then fetch again")
+        for q in dest.relative_to(root).parents:
+            if (root / q).exists() and not (root / q).is_dir():
+                raise DataError(f"{root / q} is a file, not a directory: remove it, then fetch")
         if dest.is_file() and not force:
             try:
                 _check(entry, dest, str(dest))
@@ -275,7 +283,11 @@ def fetch(
                 _download(where, Path(tmp), timeout, entry.size)
             _check(entry, Path(tmp), where)  # raises on a bad file: dest untouched
 
-        atomic_write(dest, w)
-        log(f"fetched  {entry.path} <- {where}")
+        pending.append((dest, w, where))
+    # every file fetched and checked first; only then all installed (a tampered or truncated
+    # one installs nothing, not the files before it)
+    atomic_write_all([(dest, w) for dest, w, _ in pending])
+    for dest, _, where in pending:
+        log(f"fetched  {dest.relative_to(root)} <- {where}")
         out.append(dest)
     return out

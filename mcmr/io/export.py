@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from mcmr.checks import is_positive
 from mcmr.errors import ValidationError
 from mcmr.io.atomic import atomic_write_text
 from mcmr.io.motion_file import SourceFrames
@@ -156,8 +157,10 @@ def write_bvh(
     unit: float = 0.01,
 ) -> Path:
     """Write one character's retargeted ``positions`` (n, m, 3, metres) as a BVH file."""
-    if unit <= 0:
-        raise ValidationError(f"export unit must be > 0 metres per file unit, got {unit}")
+    if not is_positive(unit):
+        raise ValidationError(
+            f"export unit must be a finite number > 0 metres per file unit, got {unit}"
+        )
     if not np.isfinite(positions).all():
         raise ValidationError(f"{path}: positions are not finite; nothing written")
     nodes = export_nodes(positions, src)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mcmr.checks import is_positive
 from mcmr.conventions import HANDEDNESS, MIRROR_X, to_canonical
 from mcmr.errors import ConfigError
 from mcmr.io.asf import AsfAmcData, read_asf_amc
@@ -183,8 +184,8 @@ def _fk(
     data: MotionData, options: LoadOptions, selection: JointSelection
 ) -> tuple[Motion, np.ndarray]:
     where = data.path
-    if options.unit <= 0:
-        raise ConfigError(f"{where}: unit must be positive, got {options.unit}")
+    if not is_positive(options.unit):
+        raise ConfigError(f"{where}: unit must be a finite number > 0, got {options.unit}")
     first = 1 if options.drop_first_frame else 0
     n_avail = data.n_frames - first
     stop = n_avail if options.stop is None else options.stop
@@ -201,16 +202,18 @@ def _fk(
         rot, trans = data.local_transforms(lo, hi, options.unit)
     fps = data.fps
     if options.source_fps is not None:
-        if options.source_fps <= 0:
-            raise ConfigError(f"{where}: source_fps must be positive, got {options.source_fps}")
+        if not is_positive(options.source_fps):
+            raise ConfigError(
+                f"{where}: source_fps must be a finite number > 0, got {options.source_fps}"
+            )
         fps = float(options.source_fps)
     lim = options.limits
     for key, v in (("source_fps", fps), ("fps", options.fps)):
         if v is not None and v > lim.max_fps:
             raise ConfigError(f"{where}: {key} {v:g} exceeds limits.max_fps = {lim.max_fps:g}")
     if options.fps is not None:
-        if options.fps <= 0:
-            raise ConfigError(f"{where}: fps must be positive, got {options.fps}")
+        if not is_positive(options.fps):
+            raise ConfigError(f"{where}: fps must be a finite number > 0, got {options.fps}")
         n_out = int(np.floor((hi - lo - 1) / fps * options.fps + 1e-9)) + 1
         if n_out > lim.max_frames:
             raise ConfigError(

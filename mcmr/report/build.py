@@ -128,6 +128,14 @@ def write_views(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
     return made
 
 
+def _href(name: str) -> str:
+    """A file name as a link target inside an attribute: percent-encoded, so neither a quote
+    nor markup in it can leave the attribute."""
+    from urllib.parse import quote
+
+    return quote(name, safe="")
+
+
 def write_index_html(out: Path, title: str, header: list[str], tables: list[tuple[str, str]],
                      figs: list[Path], views: list[Path]) -> Path:  # fmt: skip
     """``report.html``: the report's tables, figures and 3D pages, linked from one page."""
@@ -143,7 +151,7 @@ def write_index_html(out: Path, title: str, header: list[str], tables: list[tupl
     ]
     if views:
         rows.append("<h2>Interactive 3D (source and every method, frame by frame)</h2><ul>")
-        rows += [f"<li><a href='{v.name}'>{h.escape(v.stem)}</a></li>" for v in views]
+        rows += [f"<li><a href='{_href(v.name)}'>{h.escape(v.stem)}</a></li>" for v in views]
         rows.append("</ul>")
     rows.append("<h2>Tables</h2><ul>")
     rows += [f"<li><a href='{n}.html'>{h.escape(t)}</a> (<a href='{n}.csv'>CSV</a>, "
@@ -151,7 +159,7 @@ def write_index_html(out: Path, title: str, header: list[str], tables: list[tupl
     rows.append("</ul>")
     if figs:
         rows.append("<h2>Figures</h2>")
-        rows += [f"<p><img src='{f.name}' alt='{h.escape(f.stem)}'></p>" for f in figs]
+        rows += [f"<p><img src='{_href(f.name)}' alt='{h.escape(f.stem)}'></p>" for f in figs]
     rows.append("</body></html>")
     p = out / "report.html"
     atomic_write_text(p, "\n".join(rows) + "\n")

@@ -10,14 +10,29 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
+from mcmr.config import is_safe_name
 from mcmr.errors import DataError
-from mcmr.pipeline import METRICS_JSON, STATUS_JSON
+from mcmr.pipeline import METRICS_JSON, OUTPUT_NPZ, STATUS_JSON
 from mcmr.sweep import expected_jobs
 
 STATUSES = ("ok", "failed", "incomplete", "missing")
 ID_COLUMNS = ("job", "status", "error", "overrides")
+NAMES = ("sequence", "method")
+"""Metrics that become file names and links in the report: safe names only."""
+NUMBERS = (
+    "n_frames", "n_joints", "scale_max", "t_pre", "t_retarget", "t_pre_per_frame",
+    "t_retarget_per_frame", "t_total_per_frame", "iterations", "mean_connections",
+)  # fmt: skip
+"""Metrics the tables compute with: numbers (or null) only."""
+COLUMNS = (
+    "experiment", "sequence", "sequence_kind", "method", "method_label", "mesh", "stiffness",
+    "n_neighbors", "scales", *NUMBERS,
+)  # fmt: skip
+"""Columns every collected frame has (NaN where no job measured them: a sweep where nothing
+finished still gives its tables, empty)."""
 
 
 def _read_json(path: Path) -> dict | None:
@@ -37,6 +52,21 @@ def _job_dirs(sweep_dir: Path) -> list[Path]:
 def _sort_key(root: Path, p: Path) -> tuple:
     rel = p.relative_to(root).parts
     return tuple((0, int(x), "") if x.isdigit() else (1, 0, x) for x in rel)
+
+
+def metrics_problem(metrics: object) -> str | None:
+    """Why a job's ``metrics.json`` cannot be trusted (None if it can): not an object, a name
+    that is not a safe file name (a path, markup), or a non-numeric count or time."""
+    if not isinstance(metrics, dict):
+        return "metrics.json is not an object"
+    for key in NAMES:
+        if not is_safe_name(metrics.get(key)):
+            return f"metrics.json: {key} {str(metrics.get(key))[:40]!r} is not a safe name"
+    for key in NUMBERS:
+        v = metrics.get(key)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)):
+            return f"metrics.json: {key} {str(v)[:40]!r} is not a number"
+    return None
 
 
 def _parse_overrides(overrides: list[str]) -> dict[str, str]:
@@ -60,8 +90,13 @@ def collect(sweep_dir: str | Path) -> pd.DataFrame:
         row: dict = {"job": str(d.relative_to(root)), "dir": str(d), "error": st.get("error")}
         if status == "ok":
             metrics = _read_json(d / METRICS_JSON)
+            problem = None if metrics is None else metrics_problem(metrics)
             if metrics is None:
                 status, row["error"] = "incomplete", "status ok but metrics.json unreadable"
+            elif not (d / OUTPUT_NPZ).is_file():
+                status, row["error"] = "incomplete", f"status ok but {OUTPUT_NPZ} is missing"
+            elif problem:
+                status, row["error"] = "incomplete", problem
             else:
                 row.update(metrics)
         elif status != "failed":
@@ -79,6 +114,9 @@ def collect(sweep_dir: str | Path) -> pd.DataFrame:
     if not rows:
         raise DataError(f"{root} holds no jobs (no status.json below it, no multirun.yaml)")
     df = pd.DataFrame(rows)
+    for c in COLUMNS:
+        if c not in df.columns:
+            df[c] = np.nan
     front = [c for c in ID_COLUMNS if c in df.columns]
     return df[front + [c for c in df.columns if c not in front]]
 

@@ -3,6 +3,7 @@ time per frame against frames, connections and quality against N."""
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import matplotlib
@@ -14,6 +15,8 @@ import pandas as pd  # noqa: E402
 
 from mcmr.io.atomic import atomic_write  # noqa: E402
 from mcmr.pipeline import OUTPUT_NPZ  # noqa: E402
+
+log = logging.getLogger("mcmr")
 
 SCALED_COLOUR = "#2ca02c"  # the scaled character is green, as in the paper's Figure 4
 OTHER_COLOURS = ("#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
@@ -102,6 +105,20 @@ def _draw(ax, pos, parents, character, axis, lim):
     ax.set_yticks([])
 
 
+NPZ_KEYS = ("positions", "source", "parents", "character", "joint_names")
+
+
+def _read_npz(path: Path) -> dict | None:
+    """A job's positions file as arrays, or None (logged) where it is unreadable: one corrupt
+    job must not stop a report."""
+    try:
+        with np.load(path) as z:
+            return {k: z[k] for k in NPZ_KEYS}
+    except (OSError, ValueError, EOFError, KeyError) as e:
+        log.warning("%s: unreadable (%s: %s); left out of the figure", path, type(e).__name__, e)
+        return None
+
+
 def figure4(
     jobs: pd.DataFrame,
     contact: list[str] | None,
@@ -120,16 +137,17 @@ def figure4(
         hit = jobs[jobs["method"] == m]
         if len(hit):
             rows.append((METHOD_STYLE[m][0], Path(hit.iloc[0]["dir"]) / OUTPUT_NPZ))
-    rows = [(label, f) for label, f in rows if f.is_file()]
-    if not rows:
+    loaded = [(label, _read_npz(f)) for label, f in rows if f.is_file()]
+    loaded = [(label, z) for label, z in loaded if z is not None]
+    if not loaded:
         return False
-    first = np.load(rows[0][1])
+    first = loaded[0][1]
     src, parents, character = first["source"], first["parents"], first["character"]
     names = first["joint_names"]
     n = len(src)
     fc = contact_frame(src, names, character, contact)
     frames = sample_frames(n, fc)
-    data = [("input", src)] + [(label, np.load(f)["positions"]) for label, f in rows]
+    data = [("input", src)] + [(label, z["positions"]) for label, z in loaded]
     axis = _view_axes(src, character)
     allpos = np.concatenate([d[1][frames] for d in data])
     h = allpos.reshape(-1, 3) @ axis

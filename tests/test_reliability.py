@@ -1,0 +1,227 @@
+"""Reliability round three (issue 21): nothing outside its folder, nothing injected, names that
+are what they look like, a report of a sweep where nothing finished."""
+
+import json
+
+import numpy as np
+import pytest
+from helpers import mcmr
+from test_report import _job, _metrics
+
+from mcmr.compose import compose_run_config
+from mcmr.config import CharacterFile
+from mcmr.errors import ConfigError
+from mcmr.report.build import write_report
+from mcmr.report.collect import collect
+from mcmr.user_sequences import add_sequence
+
+ESCAPE = "x/../../../../pwn"
+SCRIPT = "x'><img src=x onerror=alert(1)>"
+
+
+def _files(root):
+    return {p for p in root.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize("name", [ESCAPE, "a.b", "duel\n", ""])
+def test_sequence_name_must_be_a_safe_name(name):
+    with pytest.raises(ConfigError, match="sequence.name"):
+        compose_run_config(f"sequence.name={json.dumps(name)}")
+
+
+@pytest.mark.parametrize("name", [ESCAPE, SCRIPT])
+def test_report_writes_nothing_outside_its_folder_and_injects_nothing(tmp_path, name):
+    """A hand-edited metrics.json whose sequence is a path or markup: the job is refused (named
+    in the report), no file lands outside the report folder, report.html holds no live tag."""
+    root = tmp_path / "a" / "b" / "c" / "sweep"
+    _job(root, 0, "ok", _metrics("high_five", "db_ws", 0.001, 0.01, 12.0))
+    _job(root, 1, "ok", _metrics(name, "db_ws", 0.001, 0.01, 12.0))
+    before = _files(tmp_path)
+    out = root / "report"
+    write_report([root], out)
+    outside = {p for p in _files(tmp_path) - before if out not in p.parents}
+    assert outside == set()
+    df = collect(root)
+    bad = df[df["job"] == "1"].iloc[0]
+    assert bad["status"] == "incomplete" and "sequence" in bad["error"]
+    page = (out / "report.html").read_text()
+    assert "<img src=x" not in page and "onerror=alert(1)>" not in page
+
+
+def test_report_of_a_sweep_where_no_job_finished(tmp_path):
+    """Every job failed, was killed or left a corrupt metrics.json: the report lists them."""
+    root = tmp_path / "sweep"
+    _job(root, 0, "failed", overrides=["sequence=high_five", "method=db_ws"], error="it broke")
+    _job(root, 1, "running", overrides=["sequence=high_five", "method=mcmr"])
+    (root / "2").mkdir()
+    (root / "2" / "status.json").write_text(json.dumps({"status": "ok", "overrides": []}))
+    (root / "2" / "metrics.json").write_text("{not json")
+    m = _metrics("high_five", "srp_ws", 0.001, 0.01, 12.0)
+    m["n_frames"] = "many"
+    _job(root, 3, "ok", m)
+    r = mcmr("report", str(root), "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr
+    assert "0 ok, 1 failed, 3 incomplete" in r.stdout
+    text = (tmp_path / "o" / "report.md").read_text()
+    assert "it broke" in text and "n_frames" in text
+
+
+@pytest.mark.parametrize("name", ["duel\n", "duel\r", "du el"])
+def test_names_with_a_trailing_newline_are_refused(tmp_path, name):
+    bvh = tmp_path / "a.bvh"
+    bvh.write_text("HIERARCHY\n")
+    with pytest.raises(ConfigError, match="name"):
+        add_sequence(name, [str(bvh), str(bvh)], tmp_path / "conf")
+    with pytest.raises(ConfigError, match="name"):
+        add_sequence("duel", [str(bvh), str(bvh)], tmp_path / "conf", characters=[name, "B"])
+    with pytest.raises(ConfigError, match="name"):
+        CharacterFile(name=name, file="a.bvh").validate()
+    assert not (tmp_path / "conf").exists() or not any((tmp_path / "conf").rglob("*"))
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("sequence.fps=nan", "sequence.fps"),
+        ("sequence.fps=inf", "sequence.fps"),
+        ("sequence.unit=nan", "sequence.unit"),
+        ("sequence.unit=inf", "sequence.unit"),
+        ("skeleton.floor_height=nan", "skeleton.floor_height"),
+        ("sequence.contact_threshold=nan", "sequence.contact_threshold"),
+    ],
+)
+def test_nan_and_inf_are_refused_naming_the_key(override, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        compose_run_config(override)
+
+
+@pytest.mark.parametrize("unit", ["nan", "inf", "-1"])
+def test_export_refuses_a_unit_that_is_not_a_finite_positive_number(data_dir, tmp_path, unit):
+    job = tmp_path / "job"
+    r = mcmr("run", "method=db_ws", "sequence.stop=20", "solver.morph_steps=2",
+             f"hydra.run.dir={job}", env={"MCMR_DATA_DIR": str(data_dir)})  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    r = mcmr("export", str(job), "--out", str(tmp_path / "x"), "--unit", unit)
+    assert r.returncode != 0 and "unit" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "x").exists() or not any((tmp_path / "x").iterdir())
+
+
+def test_sequence_add_refuses_an_infinite_rate(tmp_path):
+    bvh = tmp_path / "a.bvh"
+    bvh.write_text("HIERARCHY\n")
+    for fps in (float("inf"), float("nan")):
+        with pytest.raises(ConfigError, match="fps"):
+            add_sequence("duel", [str(bvh), str(bvh)], tmp_path / "conf", fps=fps)
+
+
+def _solved(data_dir, job):
+    r = mcmr("run", "method=db_ws", "sequence.stop=20", "solver.morph_steps=2",
+             f"hydra.run.dir={job}", env={"MCMR_DATA_DIR": str(data_dir)})  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    return job
+
+
+def test_a_killed_job_leaves_nothing_that_passes_for_its_result(data_dir, tmp_path):
+    """A job starting in a folder that held an earlier job removes the earlier metrics and
+    positions once it says 'running'; a reader refuses a folder whose status is not ok."""
+    from mcmr.jobs import run_job
+    from mcmr.pipeline import read_outputs
+
+    job = _solved(data_dir, tmp_path / "job")
+    assert (job / "retargeted.npz").is_file() and (job / "metrics.json").is_file()
+    # the new job is killed right after it starts: its status stays 'running'
+    (job / "status.json").write_text(json.dumps({"status": "running", "overrides": []}))
+    with pytest.raises(Exception, match="has not finished"):
+        read_outputs(job)
+    r = mcmr("view", str(job), "--out", str(tmp_path / "v.html"))
+    assert r.returncode != 0 and "has not finished" in r.stderr and "Traceback" not in r.stderr
+    # a job that starts clears the earlier outputs before it computes anything
+    run_job(None, job, ["x=1"], config_error=ConfigError("stop here"))
+    assert not (job / "retargeted.npz").exists() and not (job / "metrics.json").exists()
+
+
+def test_resume_needs_the_positions_not_only_the_metrics(data_dir, tmp_path):
+    from mcmr.jobs import is_complete
+
+    job = _solved(data_dir, tmp_path / "job")
+    overrides = json.loads((job / "metrics.json").read_text())["overrides"]
+    assert is_complete(job, overrides)
+    (job / "retargeted.npz").unlink()
+    assert not is_complete(job, overrides)
+    df = collect(tmp_path)
+    row = df.iloc[0]
+    assert row["status"] == "incomplete" and "retargeted.npz" in row["error"]
+
+
+def test_a_byte_order_mark_or_utf16_text_reads_as_the_same_file(data_dir, tmp_path):
+    from mcmr.io.bvh import read_bvh
+
+    raw = (data_dir / "cmu_cgspeed_mb2010" / "20_11.bvh").read_bytes()
+    want = read_bvh(data_dir / "cmu_cgspeed_mb2010" / "20_11.bvh")
+    text = raw.decode("ascii")
+    for name, data in (("bom.bvh", b"\xef\xbb\xbf" + raw), ("u16.bvh", text.encode("utf-16"))):
+        (tmp_path / name).write_bytes(data)
+        got = read_bvh(tmp_path / name)
+        assert got.names == want.names
+        np.testing.assert_array_equal(got.frames, want.frames)
+    (tmp_path / "u16le.bvh").write_bytes(text.encode("utf-16-le"))  # no byte-order mark
+    with pytest.raises(Exception, match="UTF-16"):
+        read_bvh(tmp_path / "u16le.bvh")
+
+
+def test_an_asf_with_a_byte_order_mark_reads(data_dir, tmp_path):
+    from mcmr.io.asf import read_asf
+
+    src = data_dir / "cmu_asf_amc" / "20.asf"
+    (tmp_path / "20.asf").write_bytes(b"\xef\xbb\xbf" + src.read_bytes())
+    got, want = read_asf(tmp_path / "20.asf"), read_asf(src)
+    assert list(got.bones) == list(want.bones) and got.length_unit == want.length_unit
+
+
+def test_another_subjects_skeleton_is_not_used_silently(data_dir, tmp_path):
+    import shutil
+
+    from mcmr.io.asf import find_asf
+
+    src = data_dir / "cmu_asf_amc"
+    shutil.copy(src / "60_01.amc", tmp_path / "60_01.amc")
+    shutil.copy(src / "20.asf", tmp_path / "20.asf")
+    with pytest.raises(ConfigError, match="subject 20's, not 60's"):
+        find_asf(tmp_path / "60_01.amc")
+    (tmp_path / "20.asf").rename(tmp_path / "skeleton.asf")  # a name that claims no subject
+    assert find_asf(tmp_path / "60_01.amc") == tmp_path / "skeleton.asf"
+
+
+def _copy_tree(data_dir, dest):
+    import shutil
+
+    shutil.copytree(data_dir, dest)
+    return dest
+
+
+def test_a_tampered_file_in_fetch_from_installs_nothing(data_dir, tmp_path):
+    from mcmr.cli import main
+    from mcmr.io.data import MANIFEST
+
+    src = _copy_tree(data_dir, tmp_path / "src")
+    last = src / MANIFEST[-1].path  # the fetch reaches it after every other file
+    last.write_bytes(last.read_bytes()[:-10] + b"0123456789")
+    dest = tmp_path / "dest"
+    assert main(["data", "fetch", "--from", str(src), "--data-dir", str(dest)]) == 1
+    assert not dest.exists() or not [p for p in dest.rglob("*") if p.is_file()]
+
+
+def test_file_system_errors_are_messages_not_tracebacks(data_dir, tmp_path):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "d" / "cmu_cgspeed_mb2010" / "18_01.bvh").mkdir(parents=True)
+    cases = [
+        (["data", "fetch", "--from", str(data_dir), "--data-dir", str(tmp_path / "d")],
+         "is a directory, not a file"),
+        (["data", "fetch", "--from", str(data_dir), "--data-dir", str(tmp_path / "afile")],
+         "is a file, not a directory"),
+        (["run", "method=db_ws", "sequence.stop=20", f"hydra.run.dir={tmp_path / 'afile' / 'x'}"],
+         "is a file, not a directory"),
+    ]  # fmt: skip
+    for args, msg in cases:
+        r = mcmr(*args, env={"MCMR_DATA_DIR": str(data_dir)})
+        assert r.returncode == 1 and msg in r.stderr and "Traceback" not in r.stderr, args
