@@ -79,6 +79,12 @@ def check_load(limits: Limits, n_frames: int, n_joints: int) -> str | None:
     )
 
 
+MAX_ABS_VALUE = 1e9
+"""Largest magnitude of a number in a motion file (BVH offsets and channels, ASF lengths and
+positions, AMC values), in file units: beyond it forward kinematics could overflow (a capture
+in millimetres spans about 1e5)."""
+
+
 def read_limited_text(path: Path, limits: Limits, error: type[FileFormatError]) -> str:
     """The text of ``path`` (:func:`decode_text`); ``error`` naming it when it is missing,
     unreadable, or larger than ``limits.max_file_mb`` (checked from ``stat`` before reading, and

@@ -83,7 +83,8 @@ def delaunay_edges(points: np.ndarray, frame: int | None = None) -> np.ndarray:
     """
     m = len(points)
     where = f" at frame {frame}" if frame is not None else ""
-    key = np.round(points / DEDUP_TOL_M).astype(np.int64) if m else points
+    # float keys: integers to 2^53 exactly, and no int64 overflow at absurd coordinates
+    key = np.round(points / DEDUP_TOL_M) if m else points
     uniq, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
     inverse = inverse.ravel()
     u = len(uniq)

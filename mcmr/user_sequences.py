@@ -52,9 +52,9 @@ def add_sequence(
     for f in files:
         if Path(f).suffix.lower() not in SUFFIXES:
             raise ConfigError(f"{f}: not a motion file ({', '.join(SUFFIXES)})")
-        if ".." in Path(f).parts:
+        if not Path(f).is_absolute() and ".." in Path(f).parts:  # as mcmr run reads them
             raise ConfigError(
-                f"{f}: '..' is not allowed; give a path in the data directory or an absolute path"
+                f"{f}: '..' leaves the data directory; give a path in it or an absolute path"
             )
     names = list(characters) if characters else [chr(ord("A") + i) for i in range(len(files))]
     if len(names) != len(files) or len(set(names)) != len(names):

@@ -225,3 +225,82 @@ def test_file_system_errors_are_messages_not_tracebacks(data_dir, tmp_path):
     for args, msg in cases:
         r = mcmr(*args, env={"MCMR_DATA_DIR": str(data_dir)})
         assert r.returncode == 1 and msg in r.stderr and "Traceback" not in r.stderr, args
+
+
+def test_a_file_with_no_frames_says_so(tmp_path):
+    from mcmr.errors import McmrError
+    from mcmr.io.motion_file import LoadOptions, load_motion
+    from mcmr.joints import JointSelection
+
+    bvh = tmp_path / "f0.bvh"
+    bvh.write_text(
+        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition "
+        "Zrotation Yrotation Xrotation\n JOINT A\n {\n  OFFSET 0 1 0\n  CHANNELS 3 Zrotation "
+        "Yrotation Xrotation\n  End Site\n  {\n   OFFSET 0 1 0\n  }\n }\n}\nMOTION\nFrames: 0\n"
+        "Frame Time: 0.0333\n"
+    )
+    for drop in (False, True):
+        with pytest.raises(McmrError, match="no motion frames"):
+            load_motion(bvh, LoadOptions(drop_first_frame=drop), JointSelection())
+
+
+def test_report_of_a_file_says_it_is_a_file(tmp_path):
+    (tmp_path / "f").write_text("x")
+    r = mcmr("report", str(tmp_path / "f"))
+    assert r.returncode == 1 and "is a file" in r.stderr
+
+
+def test_sequence_add_takes_absolute_paths_as_mcmr_run_does(data_dir, tmp_path):
+    f = str(data_dir / "cmu_cgspeed_mb2010" / ".." / "cmu_cgspeed_mb2010" / "20_11.bvh")
+    path = add_sequence("abs", [f, f], tmp_path / "conf")
+    assert path.is_file()
+    with pytest.raises(ConfigError, match="leaves the data directory"):
+        add_sequence("rel", ["../x.bvh", "../x.bvh"], tmp_path / "conf")
+
+
+def test_absurd_asf_amc_values_are_bounded_like_bvh_values(data_dir, tmp_path):
+    import shutil
+
+    from mcmr.errors import AsfAmcError
+    from mcmr.io.asf import read_asf, read_asf_amc
+
+    src = data_dir / "cmu_asf_amc"
+    asf = (src / "20.asf").read_text()
+    bad = asf.replace("length 2.41801", "length 1e300", 1)
+    assert bad != asf
+    (tmp_path / "20.asf").write_text(bad)
+    with pytest.raises(AsfAmcError, match=r"beyond \+-1e\+09"):
+        read_asf(tmp_path / "20.asf")
+    shutil.copy(src / "20.asf", tmp_path / "20.asf")
+    lines = (src / "20_11.amc").read_text().splitlines()
+    i = next(k for k, line in enumerate(lines) if line.startswith("root"))
+    lines[i] = "root 1e15 0 0 0 0 0"
+    (tmp_path / "20_11.amc").write_text("\n".join(lines) + "\n")
+    with pytest.raises(AsfAmcError, match=r"beyond \+-1e\+09"):
+        read_asf_amc(tmp_path / "20_11.amc")
+
+
+def test_a_bvh_whose_offsets_are_all_zero_says_so(tmp_path):
+    from mcmr.io.motion_file import read_motion_data
+
+    bvh = tmp_path / "zero.bvh"
+    bvh.write_text(
+        "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition "
+        "Zrotation Yrotation Xrotation\n JOINT A\n {\n  OFFSET 0 0 0\n  CHANNELS 3 Zrotation "
+        "Yrotation Xrotation\n  End Site\n  {\n   OFFSET 0 0 0\n  }\n }\n}\nMOTION\nFrames: 1\n"
+        "Frame Time: 0.0333\n0 0 0 0 0 0 0 0 0\n"
+    )
+    with pytest.raises(ConfigError, match="OFFSET is zero"):
+        read_motion_data(bvh)
+
+
+def test_mesh_deduplication_does_not_overflow_at_absurd_units(recwarn):
+    from mcmr.mesh import delaunay_edges
+
+    rng = np.random.default_rng(1)
+    p = rng.uniform(-1, 1, (20, 3))
+    p[5] = p[4]  # coincident joints (a zero offset)
+    want = delaunay_edges(p)
+    got = delaunay_edges(p * 1e10)  # 1e10 m / 1e-9 m beyond int64
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
+    assert {tuple(e) for e in got} == {tuple(e) for e in want}

@@ -54,7 +54,7 @@ from scipy.spatial.transform import Rotation
 
 from mcmr.checks import is_positive
 from mcmr.errors import AsfAmcError, ConfigError
-from mcmr.limits import Limits, check_load, read_limited_text
+from mcmr.limits import MAX_ABS_VALUE, Limits, check_load, read_limited_text
 
 DEFAULT_AMC_FPS: float = 120.0
 """Frame rate assumed for an AMC file (which stores none): CMU's capture rate."""
@@ -231,6 +231,8 @@ def _nums(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> np.nd
         raise lines.fail(line, f"{what} has a non-numeric value in {toks}") from None
     if not np.all(np.isfinite(v)):
         raise lines.fail(line, f"{what} has a non-finite value in {toks}")
+    if len(v) and np.abs(v).max() > MAX_ABS_VALUE:  # bounded as BVH values are
+        raise lines.fail(line, f"{what} has a value beyond +-{MAX_ABS_VALUE:g} in {toks}")
     return v
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from mcmr.errors import BvhError
-from mcmr.limits import Limits, check_load, read_limited_text
+from mcmr.limits import MAX_ABS_VALUE, Limits, check_load, read_limited_text
 
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -100,10 +100,6 @@ def _floats(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> lis
         raise lines.fail(line, f"{what} has a value beyond +-{MAX_ABS_VALUE:g} in {toks}")
     return vals
 
-
-MAX_ABS_VALUE = 1e9
-"""Largest magnitude of an offset or channel value, in file units: beyond it forward
-kinematics could overflow (a capture in millimetres spans about 1e5)."""
 
 MAX_DEPTH = 256
 """Deepest joint nesting a BVH file may have (a human skeleton needs about 10)."""

@@ -188,6 +188,11 @@ def _fk(
         raise ConfigError(f"{where}: unit must be a finite number > 0, got {options.unit}")
     first = 1 if options.drop_first_frame else 0
     n_avail = data.n_frames - first
+    if n_avail < 1:
+        raise ConfigError(
+            f"{where}: the file has no motion frames ({data.n_frames} in the file"
+            + (", and its first row is dropped as the T-pose)" if first else ")")
+        )
     stop = n_avail if options.stop is None else options.stop
     if not (0 <= options.start < stop <= n_avail):
         raise ConfigError(
@@ -263,7 +268,10 @@ def read_motion_data(path: str | Path, options: LoadOptions | None = None) -> Mo
     suffix = p.suffix.lower()
     limits = options.limits if options is not None else Limits()
     if suffix == ".bvh":
-        return read_bvh(p, limits)
+        data = read_bvh(p, limits)
+        if not np.abs(data.offsets).any():
+            raise ConfigError(f"{p}: every joint's OFFSET is zero: the file has no skeleton")
+        return data
     if suffix == ".amc":
         return read_asf_amc(
             p, fps=options.source_fps if options is not None else None, limits=limits

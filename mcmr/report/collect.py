@@ -80,6 +80,8 @@ def _parse_overrides(overrides: list[str]) -> dict[str, str]:
 def collect(sweep_dir: str | Path) -> pd.DataFrame:
     """One row per job of ``sweep_dir`` with its status, error, overrides and metrics."""
     root = Path(sweep_dir)
+    if root.exists() and not root.is_dir():
+        raise DataError(f"sweep directory {root} is a file, not a directory")
     if not root.is_dir():
         raise DataError(f"sweep directory {root} does not exist")
     rows = []
