@@ -251,7 +251,7 @@ def test_report_of_a_file_says_it_is_a_file(tmp_path):
 
 
 def test_sequence_add_takes_absolute_paths_as_mcmr_run_does(data_dir, tmp_path):
-    f = str(data_dir / "cmu_cgspeed_mb2010" / ".." / "cmu_cgspeed_mb2010" / "20_11.bvh")
+    f = str(data_dir.resolve() / "cmu_cgspeed_mb2010" / ".." / "cmu_cgspeed_mb2010" / "20_11.bvh")
     path = add_sequence("abs", [f, f], tmp_path / "conf")
     assert path.is_file()
     with pytest.raises(ConfigError, match="leaves the data directory"):
