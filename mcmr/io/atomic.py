@@ -53,27 +53,16 @@ def remove_stale_parts(directory: Path) -> list[Path]:
 def atomic_write(path: Path, write: Callable[[str], Any]) -> Any:
     """Call ``write(tmp_path)``, then rename the temporary file to ``path``; returns what
     ``write`` returned. If ``write`` raises, ``path`` is untouched and the temporary removed."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=PART_SUFFIX)
-    os.close(fd)
-    os.chmod(tmp, 0o666 & ~process_umask())  # mkstemp makes 0600: the usual permissions
-    try:
-        out = write(tmp)
-        with open(tmp, "rb+") as f:  # the content on disk before the name points at it
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)  # and the rename itself
-        return out
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+    return atomic_write_all([(path, write)])[0]
 
 
-def atomic_write_all(items: list[tuple[Path, Callable[[str], Any]]]) -> None:
+def atomic_write_all(items: list[tuple[Path, Callable[[str], Any]]]) -> list[Any]:
     """Every ``write(tmp)`` first, each to a temporary beside its path and flushed; only when
-    all have succeeded are they renamed into place. If any raises, no path is touched and
-    every temporary is removed (a set of files installed all or none, up to the renames)."""
+    all have succeeded are they renamed into place (and their directories fsynced). If any
+    raises, no path is touched and every temporary is removed (a set of files installed all or
+    none, up to the renames). Returns what each ``write`` returned."""
     temps: list[tuple[str, Path]] = []
+    results = []
     try:
         for path, write in items:
             path = Path(path)
@@ -81,14 +70,15 @@ def atomic_write_all(items: list[tuple[Path, Callable[[str], Any]]]) -> None:
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=PART_SUFFIX)
             os.close(fd)
             temps.append((tmp, path))
-            os.chmod(tmp, 0o666 & ~process_umask())
-            write(tmp)
-            with open(tmp, "rb+") as f:
+            os.chmod(tmp, 0o666 & ~process_umask())  # mkstemp makes 0600: the usual permissions
+            results.append(write(tmp))
+            with open(tmp, "rb+") as f:  # the content on disk before the name points at it
                 os.fsync(f.fileno())
         for tmp, path in temps:
             os.replace(tmp, path)
         for parent in {path.parent for _, path in temps}:
-            _fsync_dir(parent)
+            _fsync_dir(parent)  # and the renames themselves
+        return results
     finally:
         for tmp, _ in temps:
             Path(tmp).unlink(missing_ok=True)

@@ -13,8 +13,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from mcmr.errors import McmrError  # noqa: E402
 from mcmr.io.atomic import atomic_write  # noqa: E402
-from mcmr.pipeline import OUTPUT_NPZ  # noqa: E402
+from mcmr.pipeline import OUTPUT_NPZ, read_outputs  # noqa: E402
 
 log = logging.getLogger("mcmr")
 
@@ -105,17 +106,13 @@ def _draw(ax, pos, parents, character, axis, lim):
     ax.set_yticks([])
 
 
-NPZ_KEYS = ("positions", "source", "parents", "character", "joint_names")
-
-
-def _read_npz(path: Path) -> dict | None:
-    """A job's positions file as arrays, or None (logged) where it is unreadable: one corrupt
-    job must not stop a report."""
+def _read_job(run_dir: Path) -> dict | None:
+    """A finished job's arrays (:func:`mcmr.pipeline.read_outputs`), or None (logged) where
+    they cannot be read: one corrupt or unfinished job must not stop a report."""
     try:
-        with np.load(path) as z:
-            return {k: z[k] for k in NPZ_KEYS}
-    except (OSError, ValueError, EOFError, KeyError) as e:
-        log.warning("%s: unreadable (%s: %s); left out of the figure", path, type(e).__name__, e)
+        return read_outputs(run_dir)
+    except McmrError as e:
+        log.warning("%s; left out of the figure", e)
         return None
 
 
@@ -137,7 +134,7 @@ def figure4(
         hit = jobs[jobs["method"] == m]
         if len(hit):
             rows.append((METHOD_STYLE[m][0], Path(hit.iloc[0]["dir"]) / OUTPUT_NPZ))
-    loaded = [(label, _read_npz(f)) for label, f in rows if f.is_file()]
+    loaded = [(label, _read_job(f.parent)) for label, f in rows if f.is_file()]
     loaded = [(label, z) for label, z in loaded if z is not None]
     if not loaded:
         return False
