@@ -60,6 +60,10 @@ def _run_hydra(args: list[str]) -> int:
         if job.status == "skipped":
             log.info("already complete, skipped: %s", out)
             return
+        if job.status == "busy":  # another process is running this very job
+            print(f"mcmr run: error: {job.error}", file=sys.stderr)
+            failed.append(str(out))
+            return
         m = job.metrics
         log.info(
             "%s on %s: %d frames, %.4f s/frame, bone error %.2e -> %s",
@@ -71,7 +75,7 @@ def _run_hydra(args: list[str]) -> int:
             out,
         )
 
-    from mcmr.hydra_callbacks import SweepOutcome
+    from mcmr.hydra_callbacks import SweepOutcome, SweepRefused
     from mcmr.sweep import check_overrides
 
     args = with_searchpath(args)  # the user's own configs (mcmr sequence add) on the search path
@@ -82,6 +86,8 @@ def _run_hydra(args: list[str]) -> int:
     sys.argv = ["mcmr run", *args]
     try:
         app()
+    except SweepRefused as e:  # the sweep folder is another process's: nothing was run
+        raise e.error from None
     finally:
         sys.argv = saved
     sweep = SweepOutcome.last

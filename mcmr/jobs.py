@@ -2,7 +2,8 @@
 
 A job directory holds ``status.json`` (``running`` while it works, then ``ok`` or ``failed``),
 and, when it succeeded, ``metrics.json`` and ``retargeted.npz``. Both the Hydra entry point
-(``mcmr run``) and ``mcmr reproduce`` run jobs through :func:`run_job`.
+(``mcmr run``) and ``mcmr reproduce`` run jobs through :func:`run_job`, which holds the
+directory's lock (:mod:`mcmr.locks`) from the resume check to the last file written.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Any
 from mcmr.config import RunConfig
 from mcmr.errors import McmrError
 from mcmr.io.atomic import remove_stale_parts, write_json
+from mcmr.locks import BusyError, folder_lock
 from mcmr.pipeline import METRICS_JSON, OUTPUT_NPZ, STATUS_JSON, run_to_dir, write_failure
 from mcmr.scene import Scene
 
@@ -27,7 +29,8 @@ STALE_OUTPUTS = (METRICS_JSON, OUTPUT_NPZ)
 
 @dataclass
 class JobOutcome:
-    """What happened to one job: status 'ok', 'failed' or 'skipped' (already complete)."""
+    """What happened to one job: status 'ok', 'failed', 'skipped' (already complete) or 'busy'
+    (another process is running it; nothing was done)."""
 
     status: str
     out_dir: Path
@@ -72,9 +75,23 @@ def run_job(
     """
     out = Path(out_dir)
     overrides = list(overrides)
+    try:
+        with folder_lock(out, "job"):
+            return _run_locked(run, out, overrides, scene, resume, config_error)
+    except BusyError as e:
+        return JobOutcome("busy", out, error=str(e))
+
+
+def _run_locked(
+    run: RunConfig | None,
+    out: Path,
+    overrides: list[str],
+    scene: Scene | None,
+    resume: bool,
+    config_error: McmrError | None,
+) -> JobOutcome:
     if resume and is_complete(out, overrides):
         return JobOutcome("skipped", out)
-    out.mkdir(parents=True, exist_ok=True)
     remove_stale_parts(out)  # an interrupted earlier attempt's temporary files
     write_json(out / STATUS_JSON, {"status": "running", "overrides": overrides})
     # then an earlier run's outputs go: a job killed from here on leaves no result that could

@@ -14,6 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from mcmr.io.atomic import atomic_write_text, write_json
+from mcmr.locks import folder_lock
 from mcmr.provenance import header_lines, provenance
 from mcmr.report.build import jobs_blas_of, write_report
 from mcmr.report.stress import per_variant, stress_claim, stress_table
@@ -40,9 +41,22 @@ def reproduce(
     """Run ``experiments`` (with ``extra_overrides`` appended to each) and write the results.
 
     With ``fresh=False`` jobs already complete in ``work_dir`` are not run again.
-    Returns per-experiment job counts and the claims.
+    Returns per-experiment job counts and the claims. ``work_dir`` and ``out_dir`` are locked for
+    the whole run (:mod:`mcmr.locks`): a second ``mcmr reproduce`` on either is refused.
     """
     out, work = Path(out_dir), Path(work_dir)
+    with folder_lock(work, "mcmr reproduce"), folder_lock(out, "mcmr reproduce"):
+        return _reproduce(out, work, extra_overrides, experiments, fresh, command)
+
+
+def _reproduce(
+    out: Path,
+    work: Path,
+    extra_overrides: list[str] | tuple[str, ...],
+    experiments: list[str] | tuple[str, ...],
+    fresh: bool,
+    command: str | None,
+) -> dict:
     t0 = time.perf_counter()
     done = {}
     for exp in experiments:
@@ -50,6 +64,7 @@ def reproduce(
         for extra in COMPANIONS.get(exp, ()):
             t = run_sweep([f"experiment={extra}", *extra_overrides], work / extra, not fresh, extra)
             s.ok, s.failed, s.skipped = s.ok + t.ok, s.failed + t.failed, s.skipped + t.skipped
+            s.busy += t.busy
         done[exp] = s
     elapsed_runs = time.perf_counter() - t0
     reports = {}

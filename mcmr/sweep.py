@@ -7,6 +7,7 @@ The job directories are laid out as ``mcmr run -m`` lays them out (``SWEEP_DIR/<
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,9 +15,12 @@ from omegaconf import DictConfig, OmegaConf
 
 from mcmr.errors import ConfigError, DataError, McmrError
 from mcmr.jobs import JobOutcome, is_complete, run_job
+from mcmr.locks import folder_lock
 from mcmr.progress import Progress
 
 MULTIRUN_YAML = "multirun.yaml"
+
+log = logging.getLogger("mcmr")
 
 
 def _expand(params: dict, task: list[str]) -> list[list[str]]:
@@ -124,6 +128,7 @@ class SweepSummary:
     ok: int = 0
     failed: int = 0
     skipped: int = 0
+    busy: int = 0
 
     def add(self, job: JobOutcome) -> None:
         setattr(self, job.status, getattr(self, job.status) + 1)
@@ -135,14 +140,26 @@ def run_sweep(
     """Run every job of the sweep ``overrides`` describe into ``sweep_dir/<n>``.
 
     With ``resume``, jobs already complete with the same overrides are skipped. Failing jobs are
-    recorded (``status.json``) and the sweep goes on.
+    recorded (``status.json``) and the sweep goes on. The sweep holds ``sweep_dir``'s lock
+    (:mod:`mcmr.locks`): a BusyError, before anything is written, if another process holds it.
     """
+    cfg, jobs = expand_jobs(overrides)
+    out = Path(sweep_dir)
+    with folder_lock(out, f"sweep {label!r}"):
+        return _run_sweep_locked(cfg, jobs, overrides, out, resume, label)
+
+
+def _run_sweep_locked(
+    cfg: DictConfig,
+    jobs: list[list[str]],
+    overrides: list[str],
+    out: Path,
+    resume: bool,
+    label: str,
+) -> SweepSummary:
     from mcmr.config import parse_run_config
     from mcmr.pipeline import load_scene
 
-    cfg, jobs = expand_jobs(overrides)
-    out = Path(sweep_dir)
-    out.mkdir(parents=True, exist_ok=True)
     OmegaConf.set_struct(cfg, False)
     cfg.hydra.overrides.task = list(overrides)
     OmegaConf.save(cfg, out / MULTIRUN_YAML, resolve=False)
@@ -169,5 +186,7 @@ def run_sweep(
                 err = e
             job = run_job(run, out / str(i), job_overrides, scene, resume, err)
             summary.add(job)
+            if job.status == "busy":  # only a process that ignored the sweep lock gets here
+                log.warning("%s", job.error)
             bar.step(" ".join(o for o in job_overrides if "experiment=" not in o))
     return summary

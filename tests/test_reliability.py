@@ -304,3 +304,67 @@ def test_mesh_deduplication_does_not_overflow_at_absurd_units(recwarn):
     got = delaunay_edges(p * 1e10)  # 1e10 m / 1e-9 m beyond int64
     assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
     assert {tuple(e) for e in got} == {tuple(e) for e in want}
+
+
+def test_a_job_another_process_runs_is_left_alone(tmp_path):
+    """A job whose folder is locked is not run: its in-flight temporary file and its status
+    stay as the other process left them (before the lock, the second job deleted the first's
+    .part file and the first then deleted its own finished outputs)."""
+    from mcmr.jobs import run_job
+    from mcmr.locks import folder_lock
+
+    job = tmp_path / "0"
+    job.mkdir()
+    (job / "status.json").write_text(json.dumps({"status": "running", "overrides": []}))
+    (job / "retargeted.npz.abc.part").write_bytes(b"in flight")
+    with folder_lock(job, "job"):
+        out = run_job(None, job, [], config_error=ConfigError("must not run"))
+    assert out.status == "busy" and "in use by job, pid" in out.error and str(job) in out.error
+    assert (job / "retargeted.npz.abc.part").read_bytes() == b"in flight"
+    assert json.loads((job / "status.json").read_text())["status"] == "running"
+    # once the other process is done, the job runs
+    assert run_job(None, job, [], config_error=ConfigError("now it runs")).status == "failed"
+
+
+def test_a_sweep_in_a_locked_folder_writes_nothing(tmp_path):
+    from mcmr.locks import BusyError, folder_lock
+    from mcmr.sweep import run_sweep
+
+    with folder_lock(tmp_path, "sweep 'other'"), pytest.raises(BusyError, match="sweep 'other'"):
+        run_sweep(["method=db_ws"], tmp_path)
+    assert not (tmp_path / "multirun.yaml").exists() and not (tmp_path / "0").exists()
+
+
+def test_two_sweeps_on_one_folder_run_each_job_once(data_dir, tmp_path):
+    """Two `mcmr run -m ... resume=true` on one sweep folder: the second is refused at once with
+    a message naming the folder and the first process, and runs nothing; the first solves every
+    job alone."""
+    import subprocess
+    import sys
+    import time
+
+    sweep = tmp_path / "sweep"
+    args = ["run", "-m", "method=db_ws", "sequence.stop=30", "solver.morph_steps=2,3,4,5",
+            "resume=true", f"hydra.sweep.dir={sweep}"]  # fmt: skip
+    env = {**__import__("os").environ, "MCMR_DATA_DIR": str(data_dir)}
+    first = subprocess.Popen(
+        [sys.executable, "-m", "mcmr.cli", *args], env=env, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        t0 = time.monotonic()
+        while not (sweep / ".mcmr.lock.owner").exists():  # the first holds the sweep lock
+            assert first.poll() is None and time.monotonic() - t0 < 120, "first sweep ended"
+            time.sleep(0.05)
+        second = mcmr(*args, env={"MCMR_DATA_DIR": str(data_dir)})
+        assert first.poll() is None, "the first sweep ended before the second was refused"
+    finally:
+        err = first.communicate(timeout=600)[1]
+    assert second.returncode == 1 and "Traceback" not in second.stderr
+    assert f"{sweep}: in use by sweep (mcmr run -m), pid {first.pid}" in second.stderr
+    assert "sweep finished" not in second.stderr  # it launched no job
+    assert first.returncode == 0, err
+    assert "sweep finished: 4 ok, 0 failed, 0 incomplete" in err
+    # every job has one run: its metrics were written once, by the first process
+    for i in range(4):
+        st = json.loads((sweep / str(i) / "status.json").read_text())
+        assert st["status"] == "ok"
