@@ -37,3 +37,30 @@ def data_dir() -> Path:
 @pytest.fixture(scope="session")
 def conf_dir() -> Path:
     return REPO / "conf"
+
+
+JUNK_BYTES = 64_000_000  # the review's 48-63 MB junk files took 2.8-3.75 GB and 6-14 s
+JUNK_KINDS = ("junk lines", "blank lines", "one long line", "junk after the frames")
+
+
+@pytest.fixture
+def junk_bvh(tmp_path):
+    """``junk_bvh(kind)``: a 64 MB ``junk.bvh`` of one of :data:`JUNK_KINDS` (tests of the
+    streamed parse, and its benchmark)."""
+
+    def make(kind: str) -> Path:
+        header = (
+            b"HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Zrotation\n"
+            b"}\nMOTION\nFrames: 1000\nFrame Time: 0.01\n" + b"1 2 3\n" * 1000
+        )
+        body = {
+            "junk lines": b"junk line of text\n" * (JUNK_BYTES // 18),
+            "blank lines": b"\r\n" * (JUNK_BYTES // 2),
+            "one long line": b"x" * JUNK_BYTES,
+            "junk after the frames": header + b"1 2\n" * ((JUNK_BYTES - len(header)) // 4),
+        }[kind]
+        path = tmp_path / "junk.bvh"
+        path.write_bytes(body)
+        return path
+
+    return make

@@ -12,12 +12,13 @@ from mcmr.config import RunConfig, parse_run_config
 from mcmr.errors import DataError
 from mcmr.io.data import locate
 from mcmr.io.export import write_bvh, write_positions_csv
-from mcmr.io.motion_file import SourceFrames, read_motion_data, source_frames
+from mcmr.io.motion_file import SourceFrames, source_frames
 from mcmr.pipeline import (
     OUTPUT_NPZ,
     RUN_CONFIG,
     character_selection,
     load_options,
+    read_character,
     read_outputs,
 )
 from mcmr.scenes import ping_pong_indices
@@ -41,8 +42,7 @@ def character_sources(run: RunConfig, z: dict) -> list[SourceFrames]:
     out = []
     for c, ch in enumerate(run.sequence.characters):
         path = locate(ch.file, run.data_dir, key=f"sequence.characters[{ch.name}].file")
-        own = ch.load_options(opts)
-        data = read_motion_data(path, own)
+        own, data = read_character(ch, opts, run.data_dir)
         src = source_frames(data, own, character_selection(data, own, run.skeleton))
         if ch.offset is not None:  # placed beside the others, as the job loaded it
             from mcmr.motion import Motion

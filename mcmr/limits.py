@@ -11,11 +11,10 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from mcmr.errors import ConfigError, FileFormatError
+from mcmr.errors import ConfigError
 
 # Peak memory of a full solve per frame and squared joint count (bytes), per linear solver:
 # about 1.3x the tracemalloc peaks (banded 546 at 400 and 800 frames x 40 joints; schur, with
@@ -83,57 +82,6 @@ MAX_ABS_VALUE = 1e9
 """Largest magnitude of a number in a motion file (BVH offsets and channels, ASF lengths and
 positions, AMC values), in file units: beyond it forward kinematics could overflow (a capture
 in millimetres spans about 1e5)."""
-
-
-def read_limited_text(path: Path, limits: Limits, error: type[FileFormatError]) -> str:
-    """The text of ``path`` (:func:`decode_text`); ``error`` naming it when it is missing,
-    unreadable, or larger than ``limits.max_file_mb`` (checked from ``stat`` before reading, and
-    by reading at most one byte more, for a file that grows or misreports its size)."""
-
-    def too_big(size: float) -> FileFormatError:
-        return error(
-            str(path),
-            None,
-            f"{size / 2**20:.1f} MiB is larger than limits.max_file_mb = {limits.max_file_mb:g} "
-            f"(raise it if this really is a motion file)",
-        )
-
-    cap = limits.max_file_bytes
-    try:
-        if path.stat().st_size > cap:
-            raise too_big(path.stat().st_size)
-        with open(path, "rb") as f:
-            raw = f.read(cap + 1)
-    except FileNotFoundError:
-        raise error(str(path), None, "file not found") from None
-    except OSError as e:
-        raise error(str(path), None, f"cannot read: {e.strerror}") from None
-    if len(raw) > cap:
-        raise too_big(len(raw))
-    return decode_text(raw, str(path), error)
-
-
-def decode_text(raw: bytes, where: str, error: type[FileFormatError]) -> str:
-    """Text of a motion file: UTF-8 (a byte-order mark dropped), UTF-16 with its byte-order
-    mark, else Latin-1; NUL bytes without a UTF-16 mark are an ``error`` that says so (a
-    UTF-16 file without its mark, or not text at all)."""
-    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
-        try:
-            return raw.decode("utf-16")
-        except UnicodeDecodeError:
-            raise error(
-                where, None, "starts with a UTF-16 byte-order mark but is not UTF-16 text"
-            ) from None
-    if b"\x00" in raw[:4096]:
-        raise error(
-            where, None,
-            "holds NUL bytes: not a text file, or UTF-16/UTF-32 text without a byte-order mark "
-            "(save it as UTF-8)",
-        )  # fmt: skip
-    try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        return raw.decode("latin-1")
 
 
 def solve_bytes(n_frames: int, n_joints: int, kind: str = "banded") -> float:

@@ -17,11 +17,11 @@ from typing import Any
 import numpy as np
 from omegaconf import OmegaConf
 
-from mcmr.config import RunConfig, SequenceConfig, SkeletonConfig, VariantConfig
+from mcmr.config import CharacterFile, RunConfig, SequenceConfig, SkeletonConfig, VariantConfig
 from mcmr.conventions import to_canonical
 from mcmr.errors import ConfigError, DataError, ValidationError
 from mcmr.io.atomic import atomic_write, atomic_write_text, write_json
-from mcmr.io.data import locate
+from mcmr.io.data import inside_data_dir, locate
 from mcmr.io.motion_file import (
     LoadOptions,
     MotionData,
@@ -106,6 +106,17 @@ def character_selection(
     return inferred
 
 
+def read_character(
+    c: CharacterFile, opts: LoadOptions, data_dir: str | os.PathLike | None
+) -> tuple[LoadOptions, MotionData]:
+    """The loading options of character ``c`` (``opts`` with its own settings) and its file's
+    contents; the file is found in the data directory (:func:`mcmr.io.data.locate`), and read
+    errors quote its lines only if it lies inside it."""
+    path = locate(c.file, data_dir, key=f"sequence.characters[{c.name}].file")
+    own = dataclasses.replace(c.load_options(opts), quote_lines=inside_data_dir(path, data_dir))
+    return own, read_motion_data(path, own)
+
+
 def load_scene(
     seq: SequenceConfig, skel: SkeletonConfig, data_dir: str | None, limits: Limits | None = None
 ) -> Scene:
@@ -116,9 +127,7 @@ def load_scene(
     opts = load_options(seq, limits)
     chars = []
     for c in seq.characters:
-        path = locate(c.file, data_dir, key=f"sequence.characters[{c.name}].file")
-        own = c.load_options(opts)
-        data = read_motion_data(path, own)
+        own, data = read_character(c, opts, data_dir)
         sel = character_selection(data, own, skel)
         motion = motion_from_bvh(data, own, sel)
         if c.offset is not None:  # placed side by side with the others

@@ -106,9 +106,13 @@ def write_inferred_skeleton(
     ``<conf>/skeleton/<name>.yaml`` beside it, for the user to read and edit (then run with
     ``skeleton=<name>``). Runs without it infer the same skeleton themselves."""
     from mcmr.config import SequenceConfig, SkeletonConfig
-    from mcmr.io.data import locate
-    from mcmr.io.motion_file import read_motion_data
-    from mcmr.pipeline import character_selection, complete_skeleton, load_options, load_scene
+    from mcmr.pipeline import (
+        character_selection,
+        complete_skeleton,
+        load_options,
+        load_scene,
+        read_character,
+    )
 
     out = sequence.parent.parent / "skeleton" / f"{name}.yaml"
     if (conf_dir() / "skeleton" / f"{name}.yaml").is_file():
@@ -124,8 +128,7 @@ def write_inferred_skeleton(
     opts = load_options(seq)
     drop, ends = [], []
     for c in seq.characters:
-        own = c.load_options(opts)
-        data = read_motion_data(locate(c.file, data_dir), own)
+        own, data = read_character(c, opts, data_dir)
         sel = character_selection(data, own, auto)
         drop += [j for j in sel.drop if j not in drop]
         ends += [j for j in sel.end_sites if j not in ends]

@@ -6,6 +6,8 @@ import json
 import numpy as np
 import pytest
 from helpers import mcmr
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from test_report import _job, _metrics
 
 from mcmr.compose import compose_run_config
@@ -368,3 +370,136 @@ def test_two_sweeps_on_one_folder_run_each_job_once(data_dir, tmp_path):
     for i in range(4):
         st = json.loads((sweep / str(i) / "status.json").read_text())
         assert st["status"] == "ok"
+
+
+@pytest.mark.parametrize(
+    "kind, message",
+    [
+        ("junk lines", r"junk\.bvh:1: expected 'HIERARCHY'"),
+        ("blank lines", r"junk\.bvh: unexpected end of file, expected HIERARCHY"),
+        ("one long line", r"junk\.bvh:1: line longer than \d+ characters"),
+        ("junk after the frames", r"junk\.bvh:1010: more rows than the 1000 frames declared"),
+    ],
+)
+def test_a_64_mb_junk_file_is_refused_at_its_first_bad_line_in_little_memory(
+    junk_bvh, kind, message
+):
+    """Files are streamed: nothing is held whole or split into all its lines before a check
+    (the time is measured in benchmarks/test_bench_io.py)."""
+    import tracemalloc
+
+    from mcmr.errors import BvhError
+    from mcmr.io.bvh import read_bvh
+
+    path = junk_bvh(kind)
+    tracemalloc.start()
+    try:
+        with pytest.raises(BvhError, match=message):
+            read_bvh(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 20e6, f"{peak / 1e6:.0f} MB"
+
+
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        (b"junk line of text\n" * (16 * 2**20 // 18), r"20_90\.amc:1: expected a frame number"),
+        (b":FULLY-SPECIFIED\n" + b"\n" * 16 * 2**20, r"20_90\.amc:1: no frames"),
+        (b"1\n" + b"root 1 2 3 4 5 6\n" * (16 * 2**20 // 17), r"20_90\.amc:3: bone 'root' listed"),
+    ],
+)
+def test_a_16_mib_junk_amc_is_refused_in_little_memory(data_dir, tmp_path, body, message):
+    import shutil
+    import tracemalloc
+
+    from mcmr.errors import AsfAmcError
+    from mcmr.io.asf import read_asf_amc
+
+    shutil.copy(data_dir / "cmu_asf_amc" / "20.asf", tmp_path / "20.asf")
+    (tmp_path / "20_90.amc").write_bytes(body)
+    tracemalloc.start()
+    try:
+        with pytest.raises(AsfAmcError, match=message):
+            read_asf_amc(tmp_path / "20_90.amc")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 20e6, f"{peak / 1e6:.0f} MB"  # was 2.3 GB
+
+
+PIECES = ["a", "b c", " ", "\t", "\n", "\r", "\r\n", "#", "\x0c", "\u2028", "\x85", "é", "1.5"]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.sampled_from(PIECES), max_size=60), st.lists(st.integers(1, 7), max_size=20))
+def test_streamed_lines_are_the_lines_of_the_whole_text(pieces, cuts):
+    """However the text is cut into chunks, the streamed lines and their numbers are those of
+    str.splitlines on the whole text (blank lines counted, comments dropped)."""
+    from mcmr.errors import BvhError
+    from mcmr.io.text import TextLines
+
+    text = "".join(pieces)
+    chunks, i = [], 0
+    for c in cuts:
+        chunks.append(text[i : i + c])
+        i += c
+    chunks.append(text[i:])
+    for comment in (None, "#"):
+        got = []
+        lines = TextLines(chunks, "t", BvhError, comment)
+        while (item := lines.next()) is not None:
+            got.append(item)
+        cut = (lambda s: s.split("#", 1)[0]) if comment else (lambda s: s)
+        want = [(k + 1, cut(s).strip()) for k, s in enumerate(text.splitlines()) if cut(s).strip()]
+        assert got == want
+
+
+def test_streamed_decoding_keeps_characters_cut_by_chunks(tmp_path, monkeypatch):
+    """UTF-8 characters split across reads, a Latin-1 file, a UTF-8 byte-order mark and a
+    UTF-16 file read as the whole file decoded at once."""
+    import mcmr.io.text as text
+    from mcmr.errors import BvhError
+
+    monkeypatch.setattr(text, "CHUNK_BYTES", 3)
+    monkeypatch.setattr(text, "_SNIFF", 2)
+    words = "Hüfte Knöchel ÉPAULE\r\nline two\rthree\n"
+    for data, want in [
+        (words.encode("utf-8"), words),
+        (b"\xef\xbb\xbf" + words.encode("utf-8"), words),
+        (words.encode("latin-1"), words),
+        (words.encode("utf-16"), words),
+    ]:
+        (tmp_path / "f.bvh").write_bytes(data)
+        with text.open_text(tmp_path / "f.bvh", 1000, BvhError) as lines:
+            got = []
+            while (item := lines.next()) is not None:
+                got.append(item[1])
+        assert got == [s.strip() for s in want.splitlines()], data
+
+
+def test_lines_of_files_outside_the_data_directory_are_not_quoted(tmp_path):
+    """A file reached through a link out of the data directory is not echoed into the error
+    (nor into status.json or a report); lines of files inside it are quoted, cut at 40
+    characters."""
+    import os
+
+    from mcmr.errors import BvhError
+    from mcmr.pipeline import load_scene
+
+    data = tmp_path / "data"
+    data.mkdir()
+    (tmp_path / "secret.txt").write_text("root:x:0:0:secret line of another file\n")
+    os.symlink(tmp_path / "secret.txt", data / "linked.bvh")
+    (data / "own.bvh").write_text("the first line of an own file, long enough to be cut\n")
+    cut = "'the first line of an own file, long enou'..."
+    for name, shown in (("linked.bvh", "(a line not shown"), ("own.bvh", cut)):
+        run = compose_run_config(
+            f"data_dir={data}",
+            f"sequence.characters=[{{name: A, file: {name}}},{{name: B, file: {name}}}]",
+        )
+        with pytest.raises(BvhError) as e:
+            load_scene(run.sequence, run.skeleton, run.data_dir)
+        assert f"{name}:1: expected 'HIERARCHY', got {shown}" in str(e.value)
+        assert "secret" not in str(e.value)

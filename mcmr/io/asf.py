@@ -54,7 +54,8 @@ from scipy.spatial.transform import Rotation
 
 from mcmr.checks import is_positive
 from mcmr.errors import AsfAmcError, ConfigError
-from mcmr.limits import MAX_ABS_VALUE, Limits, check_load, read_limited_text
+from mcmr.io.text import TextLines, open_text
+from mcmr.limits import MAX_ABS_VALUE, Limits, check_load
 
 DEFAULT_AMC_FPS: float = 120.0
 """Frame rate assumed for an AMC file (which stores none): CMU's capture rate."""
@@ -195,31 +196,38 @@ class AsfAmcData:
 
 
 class _Lines:
-    """Lines with 1-based numbers, comments (``#``) and blank lines removed; CRLF/LF/CR."""
+    """The file's lines, streamed (:class:`mcmr.io.text.TextLines`), comments (``#``) and blank
+    lines removed, each split into tokens."""
 
-    def __init__(self, text: str, path: str) -> None:
-        self.path = path
-        self.items: list[tuple[int, list[str]]] = []
-        for i, ln in enumerate(text.splitlines()):
-            s = ln.split("#", 1)[0].strip()
-            if s:
-                self.items.append((i + 1, s.split()))
-        self.pos = 0
+    def __init__(self, src: TextLines) -> None:
+        self.src = src
+        self.path = src.path
+        self.show = src.show
 
     def peek(self) -> tuple[int, list[str]] | None:
-        return self.items[self.pos] if self.pos < len(self.items) else None
+        item = self.src.peek()
+        return None if item is None else (item[0], item[1].split())
 
     def next(self, what: str) -> tuple[int, list[str]]:
-        if self.pos >= len(self.items):
+        item = self.src.next()
+        if item is None:
             raise self.fail(self.last_line(), f"unexpected end of file, expected {what}")
-        self.pos += 1
-        return self.items[self.pos - 1]
+        return item[0], item[1].split()
 
     def last_line(self) -> int | None:
-        return self.items[-1][0] if self.items else None
+        """The last line read (at the end of the file: its last line)."""
+        return self.src.last
 
     def fail(self, line: int | None, msg: str) -> AsfAmcError:
         return AsfAmcError(self.path, line, msg)
+
+
+def _source(text: str | TextLines, path: str) -> _Lines:
+    return _Lines(
+        TextLines.from_string(text, path, AsfAmcError, comment="#")
+        if isinstance(text, str)
+        else text
+    )
 
 
 def _nums(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> np.ndarray:
@@ -228,9 +236,9 @@ def _nums(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> np.nd
     try:
         v = np.array([float(t) for t in toks])
     except ValueError:
-        raise lines.fail(line, f"{what} has a non-numeric value in {toks}") from None
+        raise lines.fail(line, f"{what} has a non-numeric value in {lines.show(toks)}") from None
     if not np.all(np.isfinite(v)):
-        raise lines.fail(line, f"{what} has a non-finite value in {toks}")
+        raise lines.fail(line, f"{what} has a non-finite value in {lines.show(toks)}")
     if len(v) and np.abs(v).max() > MAX_ABS_VALUE:  # bounded as BVH values are
         raise lines.fail(line, f"{what} has a value beyond +-{MAX_ABS_VALUE:g} in {toks}")
     return v
@@ -243,15 +251,20 @@ def _axis_rotation(angles: np.ndarray, order: str, degrees: bool) -> Rotation:
 
 def _order(lines: _Lines, line: int, tok: str, what: str) -> str:
     if not _ORDER.match(tok) or len(set(tok)) != 3:
-        raise lines.fail(line, f"{what}: axis order must be a permutation of XYZ, got {tok!r}")
+        raise lines.fail(
+            line, f"{what}: axis order must be a permutation of XYZ, got {lines.show(tok)}"
+        )
     return tok
 
 
-def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -> AsfSkeleton:
-    """Parse ASF text. Raises :class:`AsfAmcError` naming the file and line (also for more
-    bones than ``limits.max_joints``)."""
+def parse_asf(
+    text: str | TextLines, path: str = "<string>", limits: Limits | None = None
+) -> AsfSkeleton:
+    """Parse ASF text (a string, or a file's lines streamed by :func:`read_asf`). Raises
+    :class:`AsfAmcError` naming the file and line (also for more bones than
+    ``limits.max_joints``)."""
     limits = limits or Limits()
-    lines = _Lines(text, path)
+    lines = _source(text, path)
     sections: dict[str, int] = {}
     name, length_unit, mass_unit, degrees = "", 1.0, 1.0, True
     root_order: tuple[str, ...] | None = None
@@ -263,7 +276,7 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
         no, toks = lines.next("a section")
         key = toks[0]
         if not key.startswith(":"):
-            raise lines.fail(no, f"expected a ':section' keyword, got {' '.join(toks)!r}")
+            raise lines.fail(no, f"expected a ':section' keyword, got {lines.show(toks)}")
         if key in sections and key != ":documentation":
             raise lines.fail(no, f"section {key} repeated (first at line {sections[key]})")
         sections[key] = no
@@ -277,7 +290,9 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
                     raise lines.fail(uno, f"expected 'mass|length|angle VALUE', got {ut}")
                 if ut[0] == "angle":
                     if ut[1].lower() not in ("deg", "rad"):
-                        raise lines.fail(uno, f"angle unit must be deg or rad, got {ut[1]!r}")
+                        raise lines.fail(
+                            uno, f"angle unit must be deg or rad, got {lines.show(ut[1])}"
+                        )
                     degrees = ut[1].lower() == "deg"
                 elif ut[0] in ("mass", "length"):
                     v = float(_nums(lines, uno, ut[1:], 1, f"{ut[0]} unit")[0])
@@ -288,7 +303,7 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
                     else:
                         length_unit = v
                 else:
-                    raise lines.fail(uno, f"unknown unit {ut[0]!r}")
+                    raise lines.fail(uno, f"unknown unit {lines.show(ut[0])}")
         elif key == ":documentation":
             while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
                 lines.next("documentation")
@@ -310,7 +325,7 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
                 elif rt[0] == "orientation":
                     root_orient = _nums(lines, rno, rt[1:], 3, "root orientation")
                 else:
-                    raise lines.fail(rno, f"unknown root entry {rt[0]!r}")
+                    raise lines.fail(rno, f"unknown root entry {lines.show(rt[0])}")
         elif key == ":bonedata":
             while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
                 bno, bt = lines.next("'begin'")
@@ -321,7 +336,7 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
                         f"and its bones)",
                     )
                 if bt != ["begin"]:
-                    raise lines.fail(bno, f"expected 'begin' in :bonedata, got {' '.join(bt)!r}")
+                    raise lines.fail(bno, f"expected 'begin' in :bonedata, got {lines.show(bt)}")
                 fields: dict[str, tuple[int, list[str]]] = {}
                 while True:
                     fno, ft = lines.next(f"'end' of the bone block opened at line {bno}")
@@ -332,13 +347,13 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
                     if ft[0] == "limits" or ft[0].startswith("("):
                         continue  # limits, possibly over several lines: not used
                     if ft[0] in fields:
-                        raise lines.fail(fno, f"{ft[0]!r} repeated in the bone block")
+                        raise lines.fail(fno, f"{lines.show(ft[0])} repeated in the bone block")
                     fields[ft[0]] = (fno, ft[1:])
                 raw_bones.append((bno, fields))
         elif key == ":hierarchy":
             hno, ht = lines.next("'begin'")
             if ht != ["begin"]:
-                raise lines.fail(hno, f"expected 'begin' in :hierarchy, got {' '.join(ht)!r}")
+                raise lines.fail(hno, f"expected 'begin' in :hierarchy, got {lines.show(ht)}")
             while True:
                 hno, ht = lines.next("'end' of :hierarchy")
                 if ht == ["end"]:
@@ -347,7 +362,7 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
                     raise lines.fail(hno, ":hierarchy has no 'end'")
                 hier.append((hno, ht))
         else:
-            raise lines.fail(no, f"unknown section {key!r}")
+            raise lines.fail(no, f"unknown section {lines.show(key)}")
 
     for req in (":root", ":bonedata", ":hierarchy"):
         if req not in sections:
@@ -372,7 +387,10 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
         if "axis" in fields:
             ano, at = fields["axis"]
             if len(at) != 4:
-                raise lines.fail(ano, f"axis of {bname!r} needs 3 angles and an order, got {at}")
+                raise lines.fail(
+                    ano,
+                    f"axis of {bname!r} needs 3 angles and an order, got {lines.show(at)}",
+                )
             order = _order(lines, ano, at[3].upper(), f"axis of {bname!r}")
             axis = _axis_rotation(
                 _nums(lines, ano, at[:3], 3, f"axis of {bname!r}"), order, degrees
@@ -385,7 +403,7 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
             dof = tuple(d.lower() for d in dft)
             bad = [d for d in dof if d not in _DOFS]
             if bad or len(set(dof)) != len(dof):
-                raise lines.fail(fno, f"bad dof list {dft} for bone {bname!r}")
+                raise lines.fail(fno, f"bad dof list {lines.show(dft)} for bone {bname!r}")
         bones[bname] = _Bone(bname, bno, direction * length, direction, length, axis, dof)
 
     children: dict[str, list[str]] = {"root": []}
@@ -442,7 +460,7 @@ def parse_asf(text: str, path: str = "<string>", limits: Limits | None = None) -
 
 
 def parse_amc(
-    text: str,
+    text: str | TextLines,
     skel: AsfSkeleton,
     path: str = "<string>",
     fps: float = DEFAULT_AMC_FPS,
@@ -454,7 +472,7 @@ def parse_amc(
     if not 0 < fps <= limits.max_fps:
         raise AsfAmcError(path, None, f"{fps:g} frames/s is not in (0, limits.max_fps = "
                           f"{limits.max_fps:g}]")  # fmt: skip
-    lines = _Lines(text, path)
+    lines = _source(text, path)
     order = skel.joint_order()
     col = {b: k for k, b in enumerate(order)}
     needed = {b for b in order if skel.dof(b)}
@@ -467,7 +485,7 @@ def parse_amc(
         elif key == ":RADIANS":
             degrees = False
         elif key != ":FULLY-SPECIFIED":
-            raise lines.fail(no, f"unknown AMC header {toks[0]!r}")
+            raise lines.fail(no, f"unknown AMC header {lines.show(toks[0])}")
 
     values: list[dict[str, np.ndarray]] = []
     frame_line: list[int] = []
@@ -506,7 +524,7 @@ def parse_amc(
             continue
         bone = toks[0]
         if cur is None:
-            raise lines.fail(no, f"expected a frame number, got {' '.join(toks)!r}")
+            raise lines.fail(no, f"expected a frame number, got {lines.show(toks)}")
         if bone not in col:
             raise lines.fail(no, f"unknown bone {bone!r} (not in {skel.path})")
         if bone in cur:
@@ -621,9 +639,15 @@ def find_asf(amc_path: str | Path) -> Path:
     )
 
 
-def read_asf(path: str | Path, limits: Limits | None = None) -> AsfSkeleton:
+def _open(path: Path, limits: Limits, quote: bool):
+    return open_text(path, limits.max_file_bytes, AsfAmcError, comment="#", quote=quote)
+
+
+def read_asf(path: str | Path, limits: Limits | None = None, quote: bool = True) -> AsfSkeleton:
+    """Read an ASF skeleton, streamed; ``quote``: whether errors may quote its lines."""
     p, limits = Path(path), limits or Limits()
-    return parse_asf(read_limited_text(p, limits, AsfAmcError), str(p), limits)
+    with _open(p, limits, quote) as src:
+        return parse_asf(src, str(p), limits)
 
 
 def read_asf_amc(
@@ -631,13 +655,16 @@ def read_asf_amc(
     asf_path: str | Path | None = None,
     fps: float | None = None,
     limits: Limits | None = None,
+    quote: bool = True,
 ) -> AsfAmcData:
-    """Read an AMC motion and its ASF skeleton (found by :func:`find_asf` unless given).
+    """Read an AMC motion and its ASF skeleton (found by :func:`find_asf` unless given), both
+    streamed.
 
     ``fps``: the file's frame rate (default :data:`DEFAULT_AMC_FPS`). ``limits``: file size,
-    bone and frame counts (default :class:`~mcmr.limits.Limits`).
+    bone and frame counts (default :class:`~mcmr.limits.Limits`). ``quote``: whether errors may
+    quote the files' lines.
     """
     amc, limits = Path(amc_path), limits or Limits()
-    text = read_limited_text(amc, limits, AsfAmcError)
-    skel = read_asf(find_asf(amc) if asf_path is None else asf_path, limits)
-    return parse_amc(text, skel, str(amc), DEFAULT_AMC_FPS if fps is None else fps, limits)
+    with _open(amc, limits, quote) as src:  # a missing or oversized AMC is named first
+        skel = read_asf(find_asf(amc) if asf_path is None else asf_path, limits, quote)
+        return parse_amc(src, skel, str(amc), DEFAULT_AMC_FPS if fps is None else fps, limits)

@@ -14,7 +14,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from mcmr.errors import BvhError
-from mcmr.limits import MAX_ABS_VALUE, Limits, check_load, read_limited_text
+from mcmr.io.text import TextLines, open_text
+from mcmr.limits import MAX_ABS_VALUE, Limits, check_load
 
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -63,25 +64,22 @@ class BvhData:
 
 
 class _Lines:
-    """Non-empty lines with their 1-based line numbers; tolerates CRLF, LF and CR."""
+    """The file's non-blank lines, streamed (:class:`mcmr.io.text.TextLines`), split into
+    tokens by :meth:`next`."""
 
-    def __init__(self, text: str, path: str) -> None:
-        self.path = path
-        self.items = [
-            (i + 1, ln.strip()) for i, ln in enumerate(text.splitlines()) if ln.strip() != ""
-        ]
-        self.pos = 0
+    def __init__(self, src: TextLines) -> None:
+        self.src = src
+        self.path = src.path
+        self.show = src.show
 
     def peek(self) -> tuple[int, str] | None:
-        return self.items[self.pos] if self.pos < len(self.items) else None
+        return self.src.peek()
 
     def next(self, what: str) -> tuple[int, list[str]]:
-        if self.pos >= len(self.items):
-            last = self.items[-1][0] if self.items else None
-            raise BvhError(self.path, last, f"unexpected end of file, expected {what}")
-        no, ln = self.items[self.pos]
-        self.pos += 1
-        return no, ln.split()
+        item = self.src.next()
+        if item is None:
+            raise BvhError(self.path, self.src.last, f"unexpected end of file, expected {what}")
+        return item[0], item[1].split()
 
     def fail(self, line: int, msg: str) -> BvhError:
         return BvhError(self.path, line, msg)
@@ -93,9 +91,9 @@ def _floats(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> lis
     try:
         vals = [float(t) for t in toks]
     except ValueError:
-        raise lines.fail(line, f"{what} has a non-numeric value in {toks}") from None
+        raise lines.fail(line, f"{what} has a non-numeric value in {lines.show(toks)}") from None
     if not all(np.isfinite(vals)):
-        raise lines.fail(line, f"{what} has a non-finite value in {toks}")
+        raise lines.fail(line, f"{what} has a non-finite value in {lines.show(toks)}")
     if max(abs(v) for v in vals) > MAX_ABS_VALUE:
         raise lines.fail(line, f"{what} has a value beyond +-{MAX_ABS_VALUE:g} in {toks}")
     return vals
@@ -105,14 +103,18 @@ MAX_DEPTH = 256
 """Deepest joint nesting a BVH file may have (a human skeleton needs about 10)."""
 
 
-def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -> BvhData:
-    """Parse BVH text. Raises :class:`BvhError` naming the file and line on malformed input, or
-    on more joints, frames or frames per second than ``limits`` allow (default :class:`Limits`)."""
+def parse_bvh(
+    text: str | TextLines, path: str = "<string>", limits: Limits | None = None
+) -> BvhData:
+    """Parse BVH text (a string, or the lines of a file streamed by :func:`read_bvh`). Raises
+    :class:`BvhError` naming the file and line on malformed input, at the first bad line, or on
+    more joints, frames or frames per second than ``limits`` allow (default :class:`Limits`)."""
     limits = limits or Limits()
-    lines = _Lines(text, path)
+    src = TextLines.from_string(text, path, BvhError) if isinstance(text, str) else text
+    lines = _Lines(src)
     no, toks = lines.next("HIERARCHY")
     if toks != ["HIERARCHY"]:
-        raise lines.fail(no, f"expected 'HIERARCHY', got {' '.join(toks)!r}")
+        raise lines.fail(no, f"expected 'HIERARCHY', got {lines.show(toks)}")
 
     names: list[str] = []
     parents: list[int] = []
@@ -144,7 +146,7 @@ def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -
         end_site.append(is_end)
         no, toks = lines.next("'{'")
         if toks != ["{"]:
-            raise lines.fail(no, f"expected '{{' after joint {name!r}, got {' '.join(toks)!r}")
+            raise lines.fail(no, f"expected '{{' after joint {name!r}, got {lines.show(toks)}")
         return [idx, name, is_end, kind_line, False]
 
     def parse_tree(kind_line: int, name: str) -> None:
@@ -175,9 +177,11 @@ def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -
                     )
                 bad = [c for c in chans if c not in _ROT and c not in _POS]
                 if bad:
-                    raise lines.fail(no, f"unknown channel {bad[0]!r} for joint {name!r}")
+                    raise lines.fail(no, f"unknown channel {lines.show(bad[0])} for joint {name!r}")
                 if len(set(chans)) != len(chans):
-                    raise lines.fail(no, f"repeated channel for joint {name!r}: {chans}")
+                    raise lines.fail(
+                        no, f"repeated channel for joint {name!r}: {lines.show(chans)}"
+                    )
                 channels[idx] = chans
             elif (key == "JOINT" or (key == "End" and toks[1:2] == ["Site"])) and not is_end:
                 if key == "JOINT" and len(toks) < 2:
@@ -187,11 +191,11 @@ def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -
                 child = " ".join(toks[1:]) if key == "JOINT" else ""
                 stack.append(open_joint(no, child, idx, key == "End"))
             else:
-                raise lines.fail(no, f"unexpected {' '.join(toks)!r} in joint {name!r}")
+                raise lines.fail(no, f"unexpected {lines.show(toks)} in joint {name!r}")
 
     no, toks = lines.next("ROOT")
     if toks[0] != "ROOT" or len(toks) < 2:
-        raise lines.fail(no, f"expected 'ROOT name', got {' '.join(toks)!r}")
+        raise lines.fail(no, f"expected 'ROOT name', got {lines.show(toks)}")
     parse_tree(no, " ".join(toks[1:]))
     while (nxt := lines.peek()) is not None and nxt[1].split()[0] == "ROOT":
         no, toks = lines.next("ROOT")
@@ -201,14 +205,14 @@ def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -
         raise BvhError(path, None, "missing MOTION section")
     no, toks = lines.next("MOTION")
     if toks != ["MOTION"]:
-        raise lines.fail(no, f"expected 'MOTION', got {' '.join(toks)!r}")
+        raise lines.fail(no, f"expected 'MOTION', got {lines.show(toks)}")
     no, toks = lines.next("'Frames: N'")
     if len(toks) != 2 or toks[0] != "Frames:":
-        raise lines.fail(no, f"expected 'Frames: N', got {' '.join(toks)!r}")
+        raise lines.fail(no, f"expected 'Frames: N', got {lines.show(toks)}")
     try:
         n_frames = int(toks[1])
     except ValueError:
-        raise lines.fail(no, f"frame count {toks[1]!r} is not an integer") from None
+        raise lines.fail(no, f"frame count {lines.show(toks[1])} is not an integer") from None
     if n_frames < 0:
         raise lines.fail(no, f"negative frame count {n_frames}")
     if n_frames > limits.max_frames:
@@ -217,11 +221,11 @@ def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -
         raise lines.fail(no, msg)
     no, toks = lines.next("'Frame Time: t'")
     if len(toks) != 3 or toks[:2] != ["Frame", "Time:"]:
-        raise lines.fail(no, f"expected 'Frame Time: t', got {' '.join(toks)!r}")
+        raise lines.fail(no, f"expected 'Frame Time: t', got {lines.show(toks)}")
     try:
         frame_time = float(toks[2])
     except ValueError:
-        raise lines.fail(no, f"frame time {toks[2]!r} is not a number") from None
+        raise lines.fail(no, f"frame time {lines.show(toks[2])} is not a number") from None
     if not np.isfinite(frame_time) or frame_time <= 0:
         raise lines.fail(no, f"frame time must be positive, got {toks[2]}")
     if 1.0 / frame_time > limits.max_fps:
@@ -232,14 +236,13 @@ def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -
         )
 
     n_ch = sum(len(c) for c in channels)
-    rows = lines.items[lines.pos :]
-    if len(rows) < n_frames:
-        last = rows[-1][0] if rows else no
-        raise lines.fail(last, f"file says {n_frames} frames but has only {len(rows)} rows")
-    if len(rows) > n_frames:
-        raise lines.fail(rows[n_frames][0], f"more rows than the {n_frames} frames declared")
-    frames = np.empty((n_frames, n_ch))
-    for k, (ln_no, ln) in enumerate(rows):
+    frames = np.empty((n_frames, n_ch))  # bounded above by check_load
+    row_line = np.empty(n_frames, dtype=np.int64)
+    k = 0
+    while (item := src.next()) is not None:
+        ln_no, ln = item
+        if k == n_frames:
+            raise lines.fail(ln_no, f"more rows than the {n_frames} frames declared")
         toks = ln.split()
         if len(toks) != n_ch:
             raise lines.fail(
@@ -249,14 +252,18 @@ def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -
             frames[k] = [float(t) for t in toks]
         except ValueError:
             raise lines.fail(ln_no, f"frame {k} has a non-numeric value") from None
+        row_line[k] = ln_no
+        k += 1
+    if k < n_frames:
+        raise lines.fail(src.last, f"file says {n_frames} frames but has only {k} rows")
     bad = ~np.isfinite(frames)
     if bad.any():
         k = int(np.argwhere(bad)[0, 0])
-        raise lines.fail(rows[k][0], f"frame {k} has a non-finite value")
+        raise lines.fail(int(row_line[k]), f"frame {k} has a non-finite value")
     big = np.abs(frames) > MAX_ABS_VALUE
     if big.any():
         k = int(np.argwhere(big)[0, 0])
-        raise lines.fail(rows[k][0], f"frame {k} has a value beyond +-{MAX_ABS_VALUE:g}")
+        raise lines.fail(int(row_line[k]), f"frame {k} has a value beyond +-{MAX_ABS_VALUE:g}")
 
     starts = np.cumsum([0] + [len(c) for c in channels[:-1]]).astype(np.int64)
     return BvhData(
@@ -272,12 +279,14 @@ def parse_bvh(text: str, path: str = "<string>", limits: Limits | None = None) -
     )
 
 
-def read_bvh(path: str | Path, limits: Limits | None = None) -> BvhData:
-    """Read a BVH file from disk (any of CRLF, LF or CR line endings); a file larger than
-    ``limits.max_file_mb`` is refused before it is read."""
+def read_bvh(path: str | Path, limits: Limits | None = None, quote: bool = True) -> BvhData:
+    """Read a BVH file from disk, streamed (any of CRLF, LF or CR line endings); a file larger
+    than ``limits.max_file_mb`` is refused before it is read. ``quote``: whether errors may quote
+    the file's lines (:mod:`mcmr.io.text`)."""
     p = Path(path)
     limits = limits or Limits()
-    return parse_bvh(read_limited_text(p, limits, BvhError), str(p), limits)
+    with open_text(p, limits.max_file_bytes, BvhError, quote=quote) as src:
+        return parse_bvh(src, str(p), limits)
 
 
 def local_transforms(data: BvhData, unit: float = 1.0) -> tuple[Rotation, np.ndarray]:

@@ -174,6 +174,18 @@ def locate(relpath: str, data_dir: str | os.PathLike | None = None, key: str = "
     return p
 
 
+def inside_data_dir(path: str | os.PathLike, data_dir: str | os.PathLike | None = None) -> bool:
+    """Whether ``path``, symbolic links followed, lies inside the data directory (followed too).
+    Read errors quote lines only of such files: a link out of the data directory, or an
+    absolute path elsewhere, could otherwise echo any readable file into messages and reports."""
+    try:
+        real = Path(path).resolve(strict=True)
+        root = resolve_data_dir(data_dir).resolve(strict=True)
+    except (OSError, RuntimeError):  # missing, or a symlink loop
+        return False
+    return real.is_relative_to(root)
+
+
 def sha256_of(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:

@@ -48,6 +48,9 @@ class LoadOptions:
             zero-offset child of the target, FK is unchanged (e.g.
             :data:`mcmr.io.asf.CMU_MB_ATTACH`: the ASF clavicles, siblings of the lower neck at
             the thorax bone's end). Needs ``JointSelection.merge_coincident``.
+        quote_lines: whether read errors may quote the file's lines (at most 40 characters);
+            the pipeline sets False for a file outside the data directory
+            (:func:`mcmr.io.data.inside_data_dir`), whose content does not belong in messages.
     """
 
     unit: float = 1.0
@@ -61,6 +64,7 @@ class LoadOptions:
     up_axis: str = "y"
     handedness: str = "right"
     limits: Limits = field(default_factory=Limits)
+    quote_lines: bool = True
 
 
 MotionData = BvhData | AsfAmcData
@@ -267,15 +271,15 @@ def read_motion_data(path: str | Path, options: LoadOptions | None = None) -> Mo
     p = Path(path)
     suffix = p.suffix.lower()
     limits = options.limits if options is not None else Limits()
+    quote = options.quote_lines if options is not None else True
     if suffix == ".bvh":
-        data = read_bvh(p, limits)
+        data = read_bvh(p, limits, quote)
         if not np.abs(data.offsets).any():
             raise ConfigError(f"{p}: every joint's OFFSET is zero: the file has no skeleton")
         return data
     if suffix == ".amc":
-        return read_asf_amc(
-            p, fps=options.source_fps if options is not None else None, limits=limits
-        )
+        fps = options.source_fps if options is not None else None
+        return read_asf_amc(p, fps=fps, limits=limits, quote=quote)
     raise ConfigError(
         f"{p}: unknown motion file type {p.suffix!r} (expected .bvh, or .amc with its .asf)"
     )
@@ -292,4 +296,5 @@ def load_bvh_motion(
     path: str | Path, options: LoadOptions, selection: JointSelection | None = None
 ) -> Motion:
     """Read ``path`` and return its motion in metres (see :func:`motion_from_bvh`)."""
-    return motion_from_bvh(read_bvh(path, options.limits), options, selection or JointSelection())
+    data = read_bvh(path, options.limits, options.quote_lines)
+    return motion_from_bvh(data, options, selection or JointSelection())
