@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from mcmr.compose import compose_run_config
-from mcmr.pipeline import load_scene
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.pipeline import load_scene
 
 SEQUENCES = ("high_five", "handshake", "threat")
 
@@ -30,7 +30,7 @@ BENCH_BLAS_THREADS = 1  # as every job runs (conf/config.yaml blas_threads)
 @pytest.fixture(scope="session", autouse=True)
 def _fixed_blas_threads():
     """Benchmarks run with the jobs' BLAS thread count, so their ratios are the jobs' ratios."""
-    from mcmr.threads import fixed_blas_threads
+    from mcmr.core.threads import fixed_blas_threads
 
     with fixed_blas_threads(BENCH_BLAS_THREADS):
         yield
@@ -38,7 +38,7 @@ def _fixed_blas_threads():
 
 def pytest_benchmark_update_machine_info(config, machine_info):
     """Record the BLAS libraries, kernel and thread count in every benchmark JSON."""
-    from mcmr.threads import fixed_blas_threads
+    from mcmr.core.threads import fixed_blas_threads
 
     with fixed_blas_threads(BENCH_BLAS_THREADS) as state:
         machine_info["blas"] = state

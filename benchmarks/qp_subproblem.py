@@ -26,16 +26,16 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from mcmr.compose import compose_run_config
-from mcmr.energy import linearise_bones
-from mcmr.mesh import build_meshes
-from mcmr.pipeline import capsule_radii, complete_skeleton, load_scene, resolve_variant
-from mcmr.solve.api import scene_extras
-from mcmr.solve.constraints import stack_rows
-from mcmr.solve.problem import build_problem
-from mcmr.solvers import make_solver
-from mcmr.stiffness import stiffness_weights
-from mcmr.targets import target_lengths
+from mcmr.energy.constraints import stack_rows
+from mcmr.energy.operators import linearise_bones
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.pipeline import capsule_radii, complete_skeleton, load_scene, resolve_variant
+from mcmr.linsolve import make_solver
+from mcmr.model.mesh import build_meshes
+from mcmr.model.stiffness import stiffness_weights
+from mcmr.model.targets import target_lengths
+from mcmr.optimize.api import scene_extras
+from mcmr.optimize.problem import build_problem
 
 SIGN = {"contacts": 0, "floor": -1, "lift": 1, "collisions": -1}
 """Row A x = r of each constraint as a QP row: 0 equality, -1 A x >= r, +1 A x <= r."""

@@ -8,7 +8,7 @@ the bound is asserted when benchmarks run (``--benchmark-enable``), on the best 
 
 import pytest
 
-from mcmr.errors import BvhError
+from mcmr.core.errors import BvhError
 from mcmr.io.bvh import read_bvh
 
 REFUSE_S_MAX = 1.0

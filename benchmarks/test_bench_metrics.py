@@ -12,8 +12,8 @@ import time
 
 import pytest
 
-from mcmr.compose import compose_run_config
-from mcmr.pipeline import load_scene, quality_metrics, solve
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.pipeline import load_scene, quality_metrics, solve
 
 METRICS_SHARE_MAX = 0.10  # the issue: metrics cost < 10% of the run they describe
 

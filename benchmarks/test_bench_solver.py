@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from conftest import SEQUENCES, compose_run
-from mcmr.mesh import build_meshes
-from mcmr.methods import MESH_METHODS, METHODS
-from mcmr.pipeline import solve
-from mcmr.scenes import loop_with_reverse, side_by_side
+from mcmr.experiments.pipeline import solve
+from mcmr.model.mesh import build_meshes
+from mcmr.model.methods import MESH_METHODS, METHODS
+from mcmr.model.repeat import loop_with_reverse, side_by_side
 
 
 def _solve_measured(run, scene):
@@ -177,10 +177,10 @@ def test_bench_banded_cholesky_floor(benchmark, conf_dir, data_dir, real_scenes,
     import scipy.linalg as sla
     from scipy.linalg import lapack
 
-    from mcmr.energy import linearise_bones
-    from mcmr.methods import get_method
-    from mcmr.solve import build_problem
-    from mcmr.solvers.banded import BandedSolver
+    from mcmr.energy.operators import linearise_bones
+    from mcmr.linsolve.banded import BandedSolver
+    from mcmr.model.methods import get_method
+    from mcmr.optimize import build_problem
 
     run = compose_run(conf_dir, data_dir, "method=db_ws", "target.scales=[2.0,1.0]")
     scene = real_scenes["high_five"]

@@ -21,7 +21,7 @@ blas_threads: 1
 # Set by the experiment files; recorded in every metrics.json.
 experiment_name: null
 
-# What one job may read and solve (mcmr.limits.Limits; docs/robustness.md). Above memory_gb the
+# What one job may read and solve (mcmr.core.limits.Limits; docs/robustness.md). Above memory_gb the
 # full solve is replaced by the windowed one, with a warning.
 limits:
   max_file_mb: 64      # largest motion file read, MiB
@@ -50,4 +50,4 @@ hydra:
     chdir: false
   callbacks:
     sweep_outcome:
-      _target_: mcmr.hydra_callbacks.SweepOutcome
+      _target_: mcmr.experiments.hydra_callbacks.SweepOutcome

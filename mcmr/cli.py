@@ -24,8 +24,8 @@ import logging
 import sys
 from pathlib import Path
 
-from mcmr.compose import compose_run_config, conf_dir, with_searchpath  # noqa: F401
-from mcmr.errors import ConfigError, McmrError
+from mcmr.core.errors import ConfigError, McmrError
+from mcmr.experiments.compose import compose_run_config, conf_dir, with_searchpath  # noqa: F401
 
 log = logging.getLogger("mcmr")
 
@@ -35,8 +35,8 @@ def _run_hydra(args: list[str]) -> int:
     from hydra.core.hydra_config import HydraConfig
     from omegaconf import DictConfig
 
-    from mcmr.config import parse_run_config
-    from mcmr.jobs import run_job
+    from mcmr.experiments.config import parse_run_config
+    from mcmr.experiments.jobs import run_job
 
     failed: list[str] = []
 
@@ -75,8 +75,8 @@ def _run_hydra(args: list[str]) -> int:
             out,
         )
 
-    from mcmr.hydra_callbacks import SweepOutcome, SweepRefused
-    from mcmr.sweep import check_overrides
+    from mcmr.experiments.hydra_callbacks import SweepOutcome, SweepRefused
+    from mcmr.experiments.sweep import check_overrides
 
     args = with_searchpath(args)  # the user's own configs (mcmr sequence add) on the search path
     check_overrides(args)  # our own error for an unknown method, sequence, ... (no output made)
@@ -140,7 +140,7 @@ def _data(args: list[str]) -> int:
 
 
 def _sequence(args: list[str]) -> int:
-    from mcmr.user_sequences import add_sequence
+    from mcmr.experiments.user_sequences import add_sequence
 
     p = argparse.ArgumentParser(prog="mcmr sequence", description="Your own sequences.")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -163,8 +163,8 @@ def _sequence(args: list[str]) -> int:
         ns.names, ns.force, ns.up_axis, ns.handedness,
     )  # fmt: skip
     print(path)
-    from mcmr.errors import DataError
-    from mcmr.user_sequences import write_inferred_skeleton
+    from mcmr.core.errors import DataError
+    from mcmr.experiments.user_sequences import write_inferred_skeleton
 
     try:
         skel = write_inferred_skeleton(ns.name, path, ns.data_dir, ns.force)
@@ -237,7 +237,7 @@ def _reproduce(args: list[str]) -> int:
 
 
 def _export(args: list[str]) -> int:
-    from mcmr.export_run import export_run
+    from mcmr.present.export import export_run
 
     p = argparse.ArgumentParser(prog="mcmr export", description="Export a job's result.")
     p.add_argument("run_dir", type=Path)
@@ -251,7 +251,7 @@ def _export(args: list[str]) -> int:
 
 
 def _animate(args: list[str]) -> int:
-    from mcmr.animate import animate
+    from mcmr.present.animate import animate
 
     p = argparse.ArgumentParser(prog="mcmr animate", description="Render runs as GIF/MP4.")
     p.add_argument("run_dirs", nargs="+", type=Path, help="job directories of one sequence")
@@ -269,7 +269,7 @@ def _animate(args: list[str]) -> int:
 
 
 def _view(args: list[str]) -> int:
-    from mcmr.view import write_view
+    from mcmr.present.view import write_view
 
     p = argparse.ArgumentParser(
         prog="mcmr view", description="One offline HTML page: the source and runs in 3D."

@@ -13,14 +13,14 @@ from pathlib import Path
 
 import pandas as pd
 
+from mcmr.experiments.provenance import header_lines, provenance
+from mcmr.experiments.sweep import run_sweep
 from mcmr.io.atomic import atomic_write_text, write_json
-from mcmr.locks import folder_lock
-from mcmr.provenance import header_lines, provenance
+from mcmr.io.locks import folder_lock
 from mcmr.report.build import jobs_blas_of, write_report
 from mcmr.report.stress import per_variant, stress_claim, stress_table
 from mcmr.report.summary import acceptance_table, claims, motion_claims, summary_markdown
 from mcmr.report.tables import table_1a, table_1b, table_1c, to_markdown
-from mcmr.sweep import run_sweep
 
 EXPERIMENTS = (
     "paper_table1", "scale_sweep", "neighbor_sweep", "frames_sweep", "motion_quality", "stress",
@@ -42,7 +42,7 @@ def reproduce(
 
     With ``fresh=False`` jobs already complete in ``work_dir`` are not run again.
     Returns per-experiment job counts and the claims. ``work_dir`` and ``out_dir`` are locked for
-    the whole run (:mod:`mcmr.locks`): a second ``mcmr reproduce`` on either is refused.
+    the whole run (:mod:`mcmr.io.locks`): a second ``mcmr reproduce`` on either is refused.
     """
     out, work = Path(out_dir), Path(work_dir)
     with folder_lock(work, "mcmr reproduce"), folder_lock(out, "mcmr reproduce"):

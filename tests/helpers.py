@@ -8,9 +8,9 @@ import sys
 
 import numpy as np
 
-from mcmr.motion import Motion
-from mcmr.scene import Character, Scene, make_scene
-from mcmr.skeleton import Skeleton
+from mcmr.core.motion import Motion
+from mcmr.core.scene import Character, Scene, make_scene
+from mcmr.core.skeleton import Skeleton
 
 # A 6-joint stick figure: hips, spine, head, hand (off the spine), knee, foot.
 NAMES = ("Hips", "Spine", "Head", "Hand", "Knee", "Foot")

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import yaml
 
-from mcmr.errors import AsfAmcError, ConfigError
+from mcmr.body.joints import JointSelection
+from mcmr.core.errors import AsfAmcError, ConfigError
 from mcmr.io.asf import CMU_ASF_TO_MB, CMU_MB_ATTACH, parse_amc, parse_asf, read_asf_amc
 from mcmr.io.motion_file import LoadOptions, load_motion, motion_from_bvh
-from mcmr.joints import JointSelection
 
 CMU = 0.056444
 

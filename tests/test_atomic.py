@@ -4,9 +4,9 @@ without changing it, and an interrupted write's temporary file removed when the 
 import os
 import stat
 
+from mcmr.experiments.jobs import run_job
 from mcmr.io import atomic
 from mcmr.io.atomic import atomic_write_text, process_umask
-from mcmr.jobs import run_job
 
 
 def test_file_and_directory_are_fsynced(tmp_path, monkeypatch):
@@ -44,7 +44,7 @@ def test_stale_part_files_are_removed_when_the_job_runs_again(tmp_path):
     out.mkdir()
     stale = out / ".metrics.json.abc123.part"
     stale.write_text("half a file")
-    from mcmr.errors import ConfigError
+    from mcmr.core.errors import ConfigError
 
     job = run_job(None, out, ["x=1"], config_error=ConfigError("bad config"))
     assert job.status == "failed" and not stale.exists()

@@ -5,16 +5,16 @@ import pytest
 import scipy.sparse as sp
 from helpers import CLASSES, two_sticks
 
-from mcmr.compose import compose_run_config
-from mcmr.energy import FrameRows, linearise_bones
-from mcmr.errors import SolverError
-from mcmr.methods import MESH_METHODS, get_method
-from mcmr.pipeline import load_scene, solve
-from mcmr.solve import SolverConfig, retarget
-from mcmr.solvers.banded import BandedSolver
-from mcmr.solvers.reference import ReferenceSolver
-from mcmr.stiffness import stiffness_weights
-from mcmr.targets import target_lengths
+from mcmr.core.errors import SolverError
+from mcmr.energy.operators import FrameRows, linearise_bones
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.pipeline import load_scene, solve
+from mcmr.linsolve.banded import BandedSolver
+from mcmr.linsolve.reference import ReferenceSolver
+from mcmr.model.methods import MESH_METHODS, get_method
+from mcmr.model.stiffness import stiffness_weights
+from mcmr.model.targets import target_lengths
+from mcmr.optimize import SolverConfig, retarget
 
 W = {"stiff": 10.0, "normal": 1.0, "loose": [0.1, 0.15, 0.1]}  # anisotropic on purpose
 

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from mcmr.errors import BvhError
+from mcmr.body.joints import JointSelection
+from mcmr.core.errors import BvhError
+from mcmr.core.limits import Limits
 from mcmr.io.bvh import parse_bvh, read_bvh
 from mcmr.io.motion_file import LoadOptions, motion_from_bvh
-from mcmr.joints import JointSelection
-from mcmr.limits import Limits
 
 # Channel orders differ on purpose (root: Z X Y, joint: X Z Y). Lines mix CRLF and LF.
 SYNTH = (

@@ -26,10 +26,10 @@ import numpy as np
 import pytest
 from test_bvh import SYNTH
 
-from mcmr.errors import BvhError, McmrError
+from mcmr.body.joints import JointSelection
+from mcmr.core.errors import BvhError, McmrError
 from mcmr.io.bvh import MAX_DEPTH, parse_bvh, read_bvh
 from mcmr.io.motion_file import LoadOptions, motion_from_bvh
-from mcmr.joints import JointSelection
 
 N_CASES = 500
 SEED = 20240611

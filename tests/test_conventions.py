@@ -9,9 +9,9 @@ import pytest
 from helpers import mcmr
 from scipy.spatial.transform import Rotation
 
-from mcmr.compose import compose_run_config
-from mcmr.conventions import CMU_UNIT_M, to_canonical
-from mcmr.pipeline import load_scene, solve
+from mcmr.core.conventions import CMU_UNIT_M, to_canonical
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.pipeline import load_scene, solve
 
 EMPTY = [
     "~skeleton.stiffness", "~skeleton.bone_class", "skeleton.spine=[]", "skeleton.feet=[]",

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from mcmr.cli import main
-from mcmr.errors import DataError
+from mcmr.core.errors import DataError
 from mcmr.io.data import MANIFEST, fetch, locate
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from helpers import two_sticks
 
-from mcmr.energy import (
+from mcmr.energy.operators import (
     QuadraticTerm,
     assemble,
     joint_selector,
@@ -12,11 +12,11 @@ from mcmr.energy import (
     linearise_bones,
     second_difference_operator,
 )
-from mcmr.mesh import build_meshes
-from mcmr.methods import get_method
-from mcmr.solve import SolverConfig, build_problem
-from mcmr.solvers.reference import ReferenceSolver
-from mcmr.targets import target_lengths
+from mcmr.linsolve.reference import ReferenceSolver
+from mcmr.model.mesh import build_meshes
+from mcmr.model.methods import get_method
+from mcmr.model.targets import target_lengths
+from mcmr.optimize import SolverConfig, build_problem
 
 N_FRAMES = 4
 

@@ -6,9 +6,9 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 
-from mcmr.config import parse_run_config
-from mcmr.errors import ConfigError
-from mcmr.sweep import expand_jobs
+from mcmr.core.errors import ConfigError
+from mcmr.experiments.config import parse_run_config
+from mcmr.experiments.sweep import expand_jobs
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 GROUPS = ("sequence", "skeleton", "mesh", "stiffness", "solver", "method", "metrics", "experiment")
@@ -116,7 +116,7 @@ def test_unknown_experiment_is_a_config_error():
 
 
 def test_sweep_records_jobs_that_do_not_compose_and_goes_on(tmp_path):
-    from mcmr.sweep import run_sweep
+    from mcmr.experiments.sweep import run_sweep
 
     s = run_sweep(["method=scmr", "solver.no_such_key=1,2"], tmp_path / "s", resume=False)
     assert (s.ok, s.failed) == (0, 2)

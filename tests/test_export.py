@@ -6,9 +6,10 @@ import pytest
 from helpers import mcmr
 from scipy.spatial.transform import Rotation
 
-from mcmr.export_run import character_sources, export_run, load_run
-from mcmr.io.bvh import forward_kinematics, local_transforms, read_bvh
-from mcmr.io.export import export_nodes, min_rotation
+from mcmr.body.kinematics import forward_kinematics, min_rotation
+from mcmr.io.bvh import local_transforms, read_bvh
+from mcmr.io.export import export_nodes
+from mcmr.present.export import character_sources, export_run, load_run
 
 
 def _job(data_dir, out, *overrides):

@@ -8,14 +8,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mcmr.compose import compose_run_config, conf_dir
-from mcmr.energy import FrameRows, linearise_bones
-from mcmr.methods import get_method, method_stiffness
-from mcmr.metrics import MetricsSpec, Skeletons, approach_metrics, penetration_metrics
-from mcmr.pipeline import complete_skeleton, load_scene, quality_metrics, solve
+from mcmr.energy.operators import FrameRows, linearise_bones
+from mcmr.experiments.compose import compose_run_config, conf_dir
+from mcmr.experiments.pipeline import complete_skeleton, load_scene, quality_metrics, solve
+from mcmr.linsolve.frames import independent_rows
+from mcmr.metrics.quality import MetricsSpec, Skeletons, approach_metrics, penetration_metrics
+from mcmr.model.methods import get_method, method_stiffness
+from mcmr.optimize import SolverConfig
 from mcmr.report.summary import _accept
-from mcmr.solve import SolverConfig
-from mcmr.solvers.frames import independent_rows
 from tests.helpers import two_sticks
 
 SHORT = ["sequence.stop=80", "solver.morph_steps=5"]
@@ -196,7 +196,7 @@ def test_sqp_step_solves_the_kkt_system_with_the_bones_curvature():
     [Q + C, H^T; H, 0] (a dense solve), C built bone by bone."""
     import scipy.sparse as sp
 
-    from mcmr.solvers.banded import BandedSolver, bone_curvature, curvature_apply
+    from mcmr.linsolve.banded import BandedSolver, bone_curvature, curvature_apply
 
     scene = two_sticks(n=5)
     n, m = scene.n_frames, scene.n_joints
@@ -236,7 +236,7 @@ def test_sqp_step_solves_the_kkt_system_with_the_bones_curvature():
 
 
 def test_anchor_holds_an_unscaled_partner_only_away_from_the_others():
-    from mcmr.solve.terms import AnchorTerm
+    from mcmr.energy.terms import AnchorTerm
 
     scene = two_sticks(n=6)
     final = np.array([2.0, 1.0])
@@ -293,9 +293,9 @@ def test_stress_table_and_verdict():
 def test_approach_variant_overlaps_and_exports(data_dir, tmp_path):
     """B moved into A's capsules: the closest body bones end up 0.10 m apart (0.02 m inside two
     0.06 m capsules); the job records the move as B's offset, so its export reads back."""
-    from mcmr.export_run import character_sources
-    from mcmr.geometry import segment_closest
-    from mcmr.pipeline import resolve_variant
+    from mcmr.body.geometry import segment_closest
+    from mcmr.experiments.pipeline import resolve_variant
+    from mcmr.present.export import character_sources
 
     run, scene = _run(data_dir, "sequence=handshake", "+variant=close2")
     plain, pscene = _run(data_dir, "sequence=handshake", "+variant=a2")
@@ -326,9 +326,9 @@ def test_skeleton_auto_on_asf_is_cmu_mb(data_dir):
 def test_lift_bound_only_where_the_character_is_on_the_ground():
     """A character carried or in the air in the source (its lowest joint more than
     ``lift_height`` above the floor) may be lifted by another: no bound on those frames."""
-    from mcmr.motion import Motion
-    from mcmr.scene import Character, make_scene
-    from mcmr.solve.constraints import LiftConstraint
+    from mcmr.core.motion import Motion
+    from mcmr.core.scene import Character, make_scene
+    from mcmr.energy.constraints import LiftConstraint
 
     scene = two_sticks(n=6)
     b = scene.characters[1].motion
@@ -344,7 +344,7 @@ def test_lift_bound_only_where_the_character_is_on_the_ground():
 
 
 def test_a_run_that_does_not_converge_says_what_holds_it(data_dir):
-    from mcmr.errors import ConvergenceError
+    from mcmr.core.errors import ConvergenceError
 
     over = ["sequence=high_five", "method=mcmr", "target.scales=[2.0,1.0]", *SHORT,
             "solver.max_iter=1", "method.curvature_after=null"]  # fmt: skip
@@ -359,11 +359,11 @@ def test_a_run_that_does_not_converge_says_what_holds_it(data_dir):
 def test_merit_function_known_answer():
     """phi = energy where bones and constraints hold; each bone off by delta adds twice its
     multiplier's magnitude times delta."""
-    from mcmr.mesh import build_meshes
-    from mcmr.methods import Method
-    from mcmr.solve.merit import NU, Merit
-    from mcmr.solve.problem import build_problem
-    from mcmr.solvers.base import KKTSolution
+    from mcmr.linsolve.base import KKTSolution
+    from mcmr.model.mesh import build_meshes
+    from mcmr.model.methods import Method
+    from mcmr.optimize.merit import NU, Merit
+    from mcmr.optimize.problem import build_problem
 
     scene = two_sticks(n=4)
     n, m, B = scene.n_frames, scene.n_joints, len(scene.bones)

@@ -1,4 +1,5 @@
-"""Input and resource limits (mcmr.limits): files, joints, frames, frame rates, paths, memory."""
+"""Input and resource limits (mcmr.core.limits): files, joints, frames, frame rates, paths,
+memory."""
 
 from __future__ import annotations
 
@@ -11,15 +12,15 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from mcmr.compose import compose_run_config
-from mcmr.config import parse_run_config
-from mcmr.errors import AsfAmcError, BvhError, ConfigError
+from mcmr.core.errors import AsfAmcError, BvhError, ConfigError
+from mcmr.core.limits import BASE_BYTES, BYTES_PER_FRAME_JOINT2, Limits, fit_window, solve_bytes
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.config import parse_run_config
+from mcmr.experiments.pipeline import load_scene, run_to_dir
 from mcmr.io.asf import parse_amc, read_asf, read_asf_amc
 from mcmr.io.bvh import parse_bvh, read_bvh
 from mcmr.io.data import locate
 from mcmr.io.motion_file import LoadOptions, load_motion
-from mcmr.limits import BASE_BYTES, BYTES_PER_FRAME_JOINT2, Limits, fit_window, solve_bytes
-from mcmr.pipeline import load_scene, run_to_dir
 
 REPO = Path(__file__).resolve().parents[1]
 SEQ = {"name": "x", "characters": [{"name": "A", "file": "a.bvh"}]}
@@ -164,7 +165,7 @@ def test_memory_model_bounds_the_measured_peak(data_dir, kind, method, extra):
     stiffness (a factor per axis), estimated apart."""
     import tracemalloc
 
-    from mcmr.pipeline import memory_kind, solve
+    from mcmr.experiments.pipeline import memory_kind, solve
 
     run = compose_run_config(
         f"data_dir={data_dir}", "sequence.loop_to=400", f"solver={kind}", f"method={method}",
@@ -271,7 +272,7 @@ def test_parallel_windows_share_the_budget():
 def test_sweep_jobs_with_other_limits_do_not_share_a_loaded_scene(data_dir, tmp_path):
     """The scene cache of an in-process sweep is keyed by the limits too: a job with a
     tighter limit must not reuse the scene a looser job loaded."""
-    from mcmr.sweep import run_sweep
+    from mcmr.experiments.sweep import run_sweep
 
     s = run_sweep(
         [f"data_dir={data_dir}", "sequence.stop=50", "solver.morph_steps=2",

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from mcmr.errors import ConfigError, ValidationError
-from mcmr.mesh import (
+from mcmr.core.errors import ConfigError, ValidationError
+from mcmr.model.mesh import (
     build_meshes,
     delaunay_edges,
     distance_matrices,

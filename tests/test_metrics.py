@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from helpers import CLASSES, stick_motion, two_sticks
 
-from mcmr.errors import ConfigError
-from mcmr.metrics import (
+from mcmr.core.errors import ConfigError
+from mcmr.core.scene import Character, make_scene
+from mcmr.metrics.quality import (
     MetricsSpec,
     Skeletons,
     compute_metrics,
@@ -23,7 +24,6 @@ from mcmr.metrics import (
     size_factors,
     smoothness_metrics,
 )
-from mcmr.scene import Character, make_scene
 
 BONE_CLASS = {n: "limb" for n in ("Spine", "Head", "Hand", "Knee", "Foot")}
 SPEC = MetricsSpec(
@@ -447,7 +447,7 @@ def test_flexion_joints_need_exactly_one_child():
 
 
 def test_knees_and_elbows_come_from_the_skeleton_config():
-    from mcmr.config import MetricsConfig, SkeletonConfig
+    from mcmr.experiments.config import MetricsConfig, SkeletonConfig
 
     spec = MetricsConfig().to_spec(SkeletonConfig(knees=["LeftLeg"], elbows=["LeftForeArm"]))
     assert spec.knees == ("LeftLeg",) and spec.elbows == ("LeftForeArm",)

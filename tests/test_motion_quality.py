@@ -5,16 +5,16 @@ import numpy as np
 import pytest
 from helpers import two_sticks
 
-from mcmr.compose import compose_run_config
-from mcmr.contacts import FootContactSpec, planted, stances
-from mcmr.errors import ConfigError
-from mcmr.mesh import build_meshes
-from mcmr.methods import Method, get_method
-from mcmr.pipeline import load_scene, quality_metrics, solve
-from mcmr.solve import SolverConfig, build_problem, retarget
-from mcmr.solve.optimizer import kkt_residual
-from mcmr.solve.problem import SceneExtras
-from mcmr.targets import target_lengths
+from mcmr.core.errors import ConfigError
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.pipeline import load_scene, quality_metrics, solve
+from mcmr.model.footplants import FootContactSpec, planted, stances
+from mcmr.model.mesh import build_meshes
+from mcmr.model.methods import Method, get_method
+from mcmr.model.targets import target_lengths
+from mcmr.optimize import SolverConfig, build_problem, retarget
+from mcmr.optimize.optimizer import kkt_residual
+from mcmr.optimize.problem import SceneExtras
 
 
 def test_planted_feet_with_hysteresis():
@@ -48,8 +48,8 @@ def _sticks_pushed_together():
     """Two stick figures 0.12 m apart (their capsules overlap), A at 1.6x, B at 1.0."""
     scene = two_sticks(8)
     pos = scene.positions.copy()
-    from mcmr.motion import Motion
-    from mcmr.scene import Character, make_scene
+    from mcmr.core.motion import Motion
+    from mcmr.core.scene import Character, make_scene
 
     pos[:, scene.character == 0, 0] += 0.24  # A walks into B
     pos[..., 1] -= pos[..., 1].min() - 0.02  # feet 2 cm above the floor
@@ -86,7 +86,7 @@ def test_mcmr_banded_equals_reference_with_every_constraint():
 
 
 def test_collision_rows_separate_overlapping_characters():
-    from mcmr.metrics import segment_distances
+    from mcmr.metrics.quality import segment_distances
 
     scene = _sticks_pushed_together()
     lengths = target_lengths(scene, [1.6, 1.0])

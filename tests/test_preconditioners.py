@@ -11,14 +11,14 @@ from helpers import two_sticks
 from test_motion_quality import _sticks_pushed_together
 from test_schur import _random_energy
 
-from mcmr.energy import FrameRows, linearise_bones
-from mcmr.errors import SolverError
-from mcmr.geometry import segment_closest
-from mcmr.solve.constraints import CollisionConstraint
-from mcmr.solve.terms import StepContext
-from mcmr.solvers.preconditioners import PairPreconditioner, RowSet, spd_inverse
-from mcmr.solvers.schur import SchurSolver, _upper_band
-from mcmr.solvers.selected_inverse import block_band_inverse, upper_band_blocks
+from mcmr.body.geometry import segment_closest
+from mcmr.core.errors import SolverError
+from mcmr.energy.constraints import CollisionConstraint
+from mcmr.energy.operators import FrameRows, linearise_bones
+from mcmr.energy.terms import StepContext
+from mcmr.linsolve.preconditioners import PairPreconditioner, RowSet, spd_inverse
+from mcmr.linsolve.schur import SchurSolver, _upper_band
+from mcmr.linsolve.selected_inverse import block_band_inverse, upper_band_blocks
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 9])
@@ -184,8 +184,8 @@ def test_vertical_slide_rows_vanish_wherever_the_contact_rows_hold():
     per planted pair of frames (heights varying within the stance, some source heights below
     the floor and clamped to it, characters at different scales): at any positions meeting
     the contact rows, the vertical residual is zero."""
-    from mcmr.solve.constraints import ContactConstraint
-    from mcmr.solve.terms import SlideTerm
+    from mcmr.energy.constraints import ContactConstraint
+    from mcmr.energy.terms import SlideTerm
 
     scene = two_sticks(10)
     n, m = scene.n_frames, scene.n_joints

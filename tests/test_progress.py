@@ -2,7 +2,7 @@
 
 import io
 
-from mcmr.progress import Progress
+from mcmr.experiments.progress import Progress
 
 
 class _Tty(io.StringIO):

@@ -6,10 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mcmr.compose import compose_run_config
-from mcmr.energy import relative_bone_error
-from mcmr.methods import MESH_METHODS, METHODS
-from mcmr.pipeline import load_scene, solve
+from mcmr.energy.operators import relative_bone_error
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.pipeline import load_scene, solve
+from mcmr.model.methods import MESH_METHODS, METHODS
 
 
 def _run_config(conf_dir, data_dir, *overrides):
@@ -134,7 +134,7 @@ def test_ci_has_the_data():
 
 @pytest.fixture(scope="module")
 def giant_quality(conf_dir, data_dir, high_five, giant_results):
-    from mcmr.pipeline import quality_metrics
+    from mcmr.experiments.pipeline import quality_metrics
 
     out = {}
     for name, (result, lengths) in giant_results.items():

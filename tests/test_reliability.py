@@ -10,12 +10,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_report import _job, _metrics
 
-from mcmr.compose import compose_run_config
-from mcmr.config import CharacterFile
-from mcmr.errors import ConfigError
+from mcmr.core.errors import ConfigError
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.config import CharacterFile
+from mcmr.experiments.user_sequences import add_sequence
 from mcmr.report.build import write_report
 from mcmr.report.collect import collect
-from mcmr.user_sequences import add_sequence
 
 ESCAPE = "x/../../../../pwn"
 SCRIPT = "x'><img src=x onerror=alert(1)>"
@@ -126,8 +126,8 @@ def _solved(data_dir, job):
 def test_a_killed_job_leaves_nothing_that_passes_for_its_result(data_dir, tmp_path):
     """A job starting in a folder that held an earlier job removes the earlier metrics and
     positions once it says 'running'; a reader refuses a folder whose status is not ok."""
-    from mcmr.jobs import run_job
-    from mcmr.pipeline import read_outputs
+    from mcmr.experiments.jobs import run_job
+    from mcmr.runs.jobdir import read_outputs
 
     job = _solved(data_dir, tmp_path / "job")
     assert (job / "retargeted.npz").is_file() and (job / "metrics.json").is_file()
@@ -143,7 +143,7 @@ def test_a_killed_job_leaves_nothing_that_passes_for_its_result(data_dir, tmp_pa
 
 
 def test_resume_needs_the_positions_not_only_the_metrics(data_dir, tmp_path):
-    from mcmr.jobs import is_complete
+    from mcmr.experiments.jobs import is_complete
 
     job = _solved(data_dir, tmp_path / "job")
     overrides = json.loads((job / "metrics.json").read_text())["overrides"]
@@ -230,9 +230,9 @@ def test_file_system_errors_are_messages_not_tracebacks(data_dir, tmp_path):
 
 
 def test_a_file_with_no_frames_says_so(tmp_path):
-    from mcmr.errors import McmrError
+    from mcmr.body.joints import JointSelection
+    from mcmr.core.errors import McmrError
     from mcmr.io.motion_file import LoadOptions, load_motion
-    from mcmr.joints import JointSelection
 
     bvh = tmp_path / "f0.bvh"
     bvh.write_text(
@@ -263,7 +263,7 @@ def test_sequence_add_takes_absolute_paths_as_mcmr_run_does(data_dir, tmp_path):
 def test_absurd_asf_amc_values_are_bounded_like_bvh_values(data_dir, tmp_path):
     import shutil
 
-    from mcmr.errors import AsfAmcError
+    from mcmr.core.errors import AsfAmcError
     from mcmr.io.asf import read_asf, read_asf_amc
 
     src = data_dir / "cmu_asf_amc"
@@ -297,7 +297,7 @@ def test_a_bvh_whose_offsets_are_all_zero_says_so(tmp_path):
 
 
 def test_mesh_deduplication_does_not_overflow_at_absurd_units(recwarn):
-    from mcmr.mesh import delaunay_edges
+    from mcmr.model.mesh import delaunay_edges
 
     rng = np.random.default_rng(1)
     p = rng.uniform(-1, 1, (20, 3))
@@ -312,8 +312,8 @@ def test_a_job_another_process_runs_is_left_alone(tmp_path):
     """A job whose folder is locked is not run: its in-flight temporary file and its status
     stay as the other process left them (before the lock, the second job deleted the first's
     .part file and the first then deleted its own finished outputs)."""
-    from mcmr.jobs import run_job
-    from mcmr.locks import folder_lock
+    from mcmr.experiments.jobs import run_job
+    from mcmr.io.locks import folder_lock
 
     job = tmp_path / "0"
     job.mkdir()
@@ -329,8 +329,8 @@ def test_a_job_another_process_runs_is_left_alone(tmp_path):
 
 
 def test_a_sweep_in_a_locked_folder_writes_nothing(tmp_path):
-    from mcmr.locks import BusyError, folder_lock
-    from mcmr.sweep import run_sweep
+    from mcmr.experiments.sweep import run_sweep
+    from mcmr.io.locks import BusyError, folder_lock
 
     with folder_lock(tmp_path, "sweep 'other'"), pytest.raises(BusyError, match="sweep 'other'"):
         run_sweep(["method=db_ws"], tmp_path)
@@ -388,7 +388,7 @@ def test_a_64_mb_junk_file_is_refused_at_its_first_bad_line_in_little_memory(
     (the time is measured in benchmarks/test_bench_io.py)."""
     import tracemalloc
 
-    from mcmr.errors import BvhError
+    from mcmr.core.errors import BvhError
     from mcmr.io.bvh import read_bvh
 
     path = junk_bvh(kind)
@@ -414,7 +414,7 @@ def test_a_16_mib_junk_amc_is_refused_in_little_memory(data_dir, tmp_path, body,
     import shutil
     import tracemalloc
 
-    from mcmr.errors import AsfAmcError
+    from mcmr.core.errors import AsfAmcError
     from mcmr.io.asf import read_asf_amc
 
     shutil.copy(data_dir / "cmu_asf_amc" / "20.asf", tmp_path / "20.asf")
@@ -437,7 +437,7 @@ PIECES = ["a", "b c", " ", "\t", "\n", "\r", "\r\n", "#", "\x0c", "\u2028", "\x8
 def test_streamed_lines_are_the_lines_of_the_whole_text(pieces, cuts):
     """However the text is cut into chunks, the streamed lines and their numbers are those of
     str.splitlines on the whole text (blank lines counted, comments dropped)."""
-    from mcmr.errors import BvhError
+    from mcmr.core.errors import BvhError
     from mcmr.io.text import TextLines
 
     text = "".join(pieces)
@@ -460,7 +460,7 @@ def test_streamed_decoding_keeps_characters_cut_by_chunks(tmp_path, monkeypatch)
     """UTF-8 characters split across reads, a Latin-1 file, a UTF-8 byte-order mark and a
     UTF-16 file read as the whole file decoded at once."""
     import mcmr.io.text as text
-    from mcmr.errors import BvhError
+    from mcmr.core.errors import BvhError
 
     monkeypatch.setattr(text, "CHUNK_BYTES", 3)
     monkeypatch.setattr(text, "_SNIFF", 2)
@@ -485,8 +485,8 @@ def test_lines_of_files_outside_the_data_directory_are_not_quoted(tmp_path):
     characters."""
     import os
 
-    from mcmr.errors import BvhError
-    from mcmr.pipeline import load_scene
+    from mcmr.core.errors import BvhError
+    from mcmr.experiments.pipeline import load_scene
 
     data = tmp_path / "data"
     data.mkdir()

@@ -8,7 +8,7 @@ import pytest
 from helpers import mcmr
 from omegaconf import OmegaConf
 
-from mcmr.errors import DataError
+from mcmr.core.errors import DataError
 from mcmr.report.build import write_report
 from mcmr.report.collect import collect, long_format, status_counts
 from mcmr.report.summary import claims

@@ -1,4 +1,4 @@
-"""Results do not depend on the launcher: every job pins its BLAS thread count (mcmr.threads).
+"""Results do not depend on the launcher: every job pins its BLAS thread count (mcmr.core.threads).
 
 For each BLAS setting (thread count forced through threadpoolctl by ``blas_threads``, OpenBLAS
 kernel unset or forced through ``OPENBLAS_CORETYPE``), the basic and the joblib launcher must give
@@ -92,8 +92,8 @@ def test_thread_counts_and_kernels_agree_to_tolerance(runs):
 
 
 def test_blas_threads_config_is_checked():
-    from mcmr.compose import compose_run_config
-    from mcmr.errors import ConfigError
+    from mcmr.core.errors import ConfigError
+    from mcmr.experiments.compose import compose_run_config
 
     with pytest.raises(ConfigError, match="blas_threads must be >= 1, got 0"):
         compose_run_config("blas_threads=0")
@@ -102,7 +102,7 @@ def test_blas_threads_config_is_checked():
 def test_fixed_blas_threads_restores_the_process_count():
     from threadpoolctl import threadpool_limits
 
-    from mcmr.threads import blas_state, fixed_blas_threads
+    from mcmr.core.threads import blas_state, fixed_blas_threads
 
     with threadpool_limits(limits=2, user_api="blas"):
         with fixed_blas_threads(1) as inside:

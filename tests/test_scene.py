@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 from helpers import stick_motion, two_sticks
 
-from mcmr.errors import ValidationError
-from mcmr.motion import Motion
-from mcmr.scene import Character, make_scene
+from mcmr.core.errors import ValidationError
+from mcmr.core.motion import Motion
+from mcmr.core.scene import Character, make_scene
 
 
 def test_stacked_scene():

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 from helpers import two_sticks
 
-from mcmr.errors import ConfigError
-from mcmr.scenes import loop_with_reverse, ping_pong_indices, side_by_side
+from mcmr.core.errors import ConfigError
+from mcmr.model.repeat import loop_with_reverse, ping_pong_indices, side_by_side
 
 
 def test_ping_pong_is_continuous():

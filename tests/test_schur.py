@@ -8,16 +8,16 @@ from helpers import CLASSES, two_sticks
 from test_banded import W
 from test_motion_quality import FOOT, MCMR, _sticks_pushed_together
 
-from mcmr.compose import compose_run_config
-from mcmr.energy import FrameRows, linearise_bones
-from mcmr.errors import ConfigError, SolverError
-from mcmr.methods import MESH_METHODS, get_method
-from mcmr.pipeline import load_scene, solve
-from mcmr.solve import SolverConfig, retarget
-from mcmr.solvers.reference import ReferenceSolver
-from mcmr.solvers.schur import SchurSolver
-from mcmr.stiffness import stiffness_weights
-from mcmr.targets import target_lengths
+from mcmr.core.errors import ConfigError, SolverError
+from mcmr.energy.operators import FrameRows, linearise_bones
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.pipeline import load_scene, solve
+from mcmr.linsolve.reference import ReferenceSolver
+from mcmr.linsolve.schur import SchurSolver
+from mcmr.model.methods import MESH_METHODS, get_method
+from mcmr.model.stiffness import stiffness_weights
+from mcmr.model.targets import target_lengths
+from mcmr.optimize import SolverConfig, retarget
 
 GROUPS = {True: [[0, 1, 2]], False: [[0], [1], [2]], "xz": [[0, 2], [1]]}
 
@@ -165,9 +165,9 @@ def test_vertical_slide_changes_no_solution_and_makes_the_axes_alike(monkeypatch
     """The no-slide term's vertical rows target the change of the planted height the contact
     rows hold at both frames: zero on the feasible set. Without them the answer is the same,
     but y's block of Q differs from x's and z's (two factors instead of one)."""
-    from mcmr.solve import optimizer
-    from mcmr.solve.terms import SlideTerm
-    from mcmr.solvers import make_solver
+    from mcmr.energy.terms import SlideTerm
+    from mcmr.linsolve import make_solver
+    from mcmr.optimize import optimizer
 
     scene = _sticks_pushed_together()
     lengths = target_lengths(scene, [1.6, 1.0])
@@ -209,7 +209,7 @@ def test_auto_hands_over_to_banded_from_the_start_where_schur_cannot_solve(
     """auto runs schur; when a linearisation fails (at the first call, or at the eighth, once
     the floor and collision active sets have moved), banded solves the problem again from its
     initial state: the same answer as banded alone."""
-    from mcmr.errors import LinearSolveError
+    from mcmr.core.errors import LinearSolveError
 
     scene = _sticks_pushed_together()
     lengths = target_lengths(scene, [1.6, 1.0])

@@ -6,14 +6,14 @@ import scipy.sparse as sp
 from helpers import CLASSES, two_sticks
 from scipy.optimize import NonlinearConstraint, minimize
 
-from mcmr.conventions import FLOOR_HEIGHT
-from mcmr.energy import linearise_bones, relative_bone_error
-from mcmr.errors import ConfigError, ConvergenceError, SolverError
-from mcmr.methods import MESH_METHODS, get_method
-from mcmr.solve import SolverConfig, build_problem, retarget, scmr_retarget
-from mcmr.solvers.reference import ReferenceSolver
-from mcmr.stiffness import stiffness_weights
-from mcmr.targets import height_scales, target_lengths
+from mcmr.core.conventions import FLOOR_HEIGHT
+from mcmr.core.errors import ConfigError, ConvergenceError, SolverError
+from mcmr.energy.operators import linearise_bones, relative_bone_error
+from mcmr.linsolve.reference import ReferenceSolver
+from mcmr.model.methods import MESH_METHODS, get_method
+from mcmr.model.stiffness import stiffness_weights
+from mcmr.model.targets import height_scales, target_lengths
+from mcmr.optimize import SolverConfig, build_problem, retarget, scmr_retarget
 
 W = {"stiff": 10.0, "normal": 1.0, "loose": 0.1}
 
@@ -88,7 +88,7 @@ def test_final_step_is_the_constrained_minimiser(monkeypatch, name):
     trust-constr's answer); asserted 1e-7 m and 1e-10. A 1% change of w_acc moves the exact
     minimiser by 1.5e-7 to 1.3e-5 m.
     """
-    from mcmr.solve import problem as problem_mod
+    from mcmr.optimize import problem as problem_mod
 
     scene = two_sticks(5)
     n = scene.n_frames
@@ -267,7 +267,7 @@ def test_bad_scales(scene, scales):
 
 
 def test_unconnected_characters_split_into_groups_with_the_same_solution():
-    from mcmr.scenes import side_by_side
+    from mcmr.model.repeat import side_by_side
 
     base = two_sticks(8)
     far = side_by_side(base, 2, spacing=50.0)  # copies never share a kNN edge

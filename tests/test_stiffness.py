@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from mcmr.errors import ConfigError
-from mcmr.stiffness import stiffness_weights
+from mcmr.core.errors import ConfigError
+from mcmr.model.stiffness import stiffness_weights
 
 W = {"stiff": 10.0, "normal": 1.0, "loose": 0.1}
 

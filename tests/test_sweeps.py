@@ -70,7 +70,7 @@ def test_report_of_the_sweep(basic_sweep, tmp_path):
     assert "](view_high_five.html)" in (tmp_path / "rep" / "report.md").read_text()
     index = (tmp_path / "rep" / "report.html").read_text()
     assert "href='view_high_five.html'" in index and "href='table1a.html'" in index
-    from mcmr.view import view_data
+    from mcmr.present.view import view_data
 
     data = view_data([root / "0"])
     assert [p["method"] for p in data["panels"]] == ["source", "db_ws"]

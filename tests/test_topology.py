@@ -4,10 +4,10 @@ and a run with every body-part map left empty gives the explicit config's result
 import numpy as np
 import pytest
 
-from mcmr.compose import compose_run_config
-from mcmr.errors import ConfigError
-from mcmr.pipeline import complete_skeleton, load_scene, solve
-from mcmr.topology import infer_parts
+from mcmr.body.topology import infer_parts
+from mcmr.core.errors import ConfigError
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.pipeline import complete_skeleton, load_scene, solve
 
 EMPTY = [
     "~skeleton.stiffness", "~skeleton.bone_class", "skeleton.spine=[]", "skeleton.feet=[]",

@@ -1,4 +1,5 @@
-"""Stress variants of the cgspeed clips (mcmr.variants): every transform keeps the motion exact.
+"""Stress variants of the cgspeed clips (mcmr.experiments.variants): every transform keeps the
+motion exact.
 
 The real-data tests take ``data_dir`` (conftest: skip when MCMR_DATA_DIR is absent, fail on CI).
 """
@@ -10,11 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mcmr import variants as V
-from mcmr.errors import BvhError, ConfigError
-from mcmr.io.bvh import forward_kinematics, local_transforms, parse_bvh, read_bvh
+from mcmr.body.joints import JointSelection
+from mcmr.body.kinematics import forward_kinematics
+from mcmr.core.errors import BvhError, ConfigError
+from mcmr.experiments import variants as V
+from mcmr.io.bvh import local_transforms, parse_bvh, read_bvh
 from mcmr.io.motion_file import LoadOptions, load_motion, source_frames
-from mcmr.joints import JointSelection
 
 CMU = 0.056444
 ALL = JointSelection(merge_coincident=False)  # every joint, no end sites

@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mcmr.compose import compose_run_config
-from mcmr.errors import DataError
-from mcmr.pipeline import run_to_dir
-from mcmr.view import view_data, write_view
+from mcmr.core.errors import DataError
+from mcmr.experiments.compose import compose_run_config
+from mcmr.experiments.pipeline import run_to_dir
+from mcmr.present.view import view_data, write_view
 
 METHODS = ("srp_wos", "srp_ws", "db_wos", "db_ws", "mcmr")
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

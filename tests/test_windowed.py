@@ -2,14 +2,15 @@ import numpy as np
 import pytest
 from helpers import CLASSES, two_sticks
 
-from mcmr.energy import relative_bone_error
-from mcmr.errors import ConfigError
-from mcmr.methods import get_method
-from mcmr.scenes import loop_with_reverse
-from mcmr.solve import SolverConfig, retarget
-from mcmr.stiffness import stiffness_weights
-from mcmr.targets import set_bone_lengths, target_lengths
-from mcmr.windowed import blend_windows, window_ranges
+from mcmr.body.kinematics import set_bone_lengths
+from mcmr.core.errors import ConfigError
+from mcmr.energy.operators import relative_bone_error
+from mcmr.model.methods import get_method
+from mcmr.model.repeat import loop_with_reverse
+from mcmr.model.stiffness import stiffness_weights
+from mcmr.model.targets import target_lengths
+from mcmr.optimize import SolverConfig, retarget
+from mcmr.optimize.windowed import blend_windows, window_ranges
 
 W = {"stiff": 10.0, "normal": 1.0, "loose": 0.1}
 

@@ -1,5 +1,5 @@
 # Any rig: the joints to keep and every body-part map inferred from each file's joint tree
-# (mcmr/topology.py: tiny leaves such as finger ends and thumbs dropped by the length rule, zero
+# (mcmr/body/topology.py: tiny leaves such as finger ends and thumbs dropped by the length rule, zero
 # offsets merged, the head's end site kept; trunk, legs, arms, knees, elbows and feet from the
 # tree's shape). The inferred skeleton is logged; `mcmr sequence add` writes it as a config to
 # edit. Other skeleton configs extend this one (defaults list) and name what they know.
@@ -32,7 +32,7 @@ capsule_radius:
   hand: 0.03
 # Planted feet of the source (method=mcmr holds them on the scaled floor): heights in metres
 # above the joint's lowest height in the clip, horizontal speeds in m/s, with hysteresis
-# (mcmr/contacts.py); a stance shorter than min_duration (seconds) is ignored.
+# (mcmr/model/footplants.py); a stance shorter than min_duration (seconds) is ignored.
 foot_contact:
   joints: []
   height_on: 0.03

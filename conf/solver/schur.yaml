@@ -1,5 +1,5 @@
 # The energy factorised once per run; each linearisation solves only the constraints (Schur
-# complement, preconditioned conjugate gradients; mcmr/solvers/schur.py). Every other setting
+# complement, preconditioned conjugate gradients; mcmr/linsolve/schur.py). Every other setting
 # is the banded solver's (the same problem, solved another way).
 defaults:
   - banded

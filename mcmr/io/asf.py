@@ -52,10 +52,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mcmr.checks import is_positive
-from mcmr.errors import AsfAmcError, ConfigError
+from mcmr.core.checks import is_positive
+from mcmr.core.errors import AsfAmcError, ConfigError
+from mcmr.core.limits import MAX_ABS_VALUE, Limits, check_load
 from mcmr.io.text import TextLines, open_text
-from mcmr.limits import MAX_ABS_VALUE, Limits, check_load
 
 DEFAULT_AMC_FPS: float = 120.0
 """Frame rate assumed for an AMC file (which stores none): CMU's capture rate."""
@@ -661,7 +661,7 @@ def read_asf_amc(
     streamed.
 
     ``fps``: the file's frame rate (default :data:`DEFAULT_AMC_FPS`). ``limits``: file size,
-    bone and frame counts (default :class:`~mcmr.limits.Limits`). ``quote``: whether errors may
+    bone and frame counts (default :class:`~mcmr.core.limits.Limits`). ``quote``: whether errors may
     quote the files' lines.
     """
     amc, limits = Path(amc_path), limits or Limits()

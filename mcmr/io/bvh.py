@@ -1,7 +1,7 @@
 """BVH reading: hierarchy and motion parsing, forward kinematics, resampling.
 
 Any channel order is accepted. Position channels are a translation added to the joint's OFFSET;
-rotation channels are composed intrinsically in the order listed (see :mod:`mcmr.conventions`).
+rotation channels are composed intrinsically in the order listed (see :mod:`mcmr.core.conventions`).
 End sites become joints named ``<parent>_End`` (``_End2``... when a joint has several).
 """
 
@@ -11,11 +11,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
-from mcmr.errors import BvhError
+from mcmr.core.errors import BvhError
+from mcmr.core.limits import MAX_ABS_VALUE, Limits, check_load
 from mcmr.io.text import TextLines, open_text
-from mcmr.limits import MAX_ABS_VALUE, Limits, check_load
 
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -315,51 +315,3 @@ def local_transforms(data: BvhData, unit: float = 1.0) -> tuple[Rotation, np.nda
                 axes, data.frames[:, rot_cols], degrees=True
             ).as_quat()
     return Rotation.from_quat(quats.reshape(-1, 4)), trans
-
-
-def forward_kinematics(parents: np.ndarray, rotations: Rotation, translations: np.ndarray):
-    """Global joint positions from local transforms.
-
-    Args:
-        parents: (J,) parent indices (parents precede children).
-        rotations: Rotation of shape (n*J,), frame-major local rotations.
-        translations: (n, J, 3) local translations (metres).
-
-    Returns:
-        positions (n, J, 3) and global rotation matrices (n, J, 3, 3).
-    """
-    n, J, _ = translations.shape
-    local = rotations.as_matrix().reshape(n, J, 3, 3)
-    glob = np.empty_like(local)
-    pos = np.empty((n, J, 3))
-    for j, p in enumerate(parents):
-        if p < 0:
-            glob[:, j] = local[:, j]
-            pos[:, j] = translations[:, j]
-        else:
-            glob[:, j] = glob[:, p] @ local[:, j]
-            pos[:, j] = pos[:, p] + np.einsum("nab,nb->na", glob[:, p], translations[:, j])
-    return pos, glob
-
-
-def resample_transforms(
-    rotations: Rotation, translations: np.ndarray, fps_in: float, fps_out: float
-) -> tuple[Rotation, np.ndarray]:
-    """Resample local transforms in time: slerp for rotations, linear for translations.
-
-    Output frame t sits at time t / fps_out, for all t with t / fps_out <= (n-1) / fps_in.
-    """
-    n, J, _ = translations.shape
-    t_in = np.arange(n) / fps_in
-    n_out = int(np.floor((n - 1) / fps_in * fps_out + 1e-9)) + 1
-    t_out = np.minimum(np.arange(n_out) / fps_out, t_in[-1])
-    if n == 1:
-        return rotations, translations.copy()
-    quats = rotations.as_quat().reshape(n, J, 4)
-    q_out = np.empty((n_out, J, 4))
-    tr_out = np.empty((n_out, J, 3))
-    for j in range(J):
-        q_out[:, j] = Slerp(t_in, Rotation.from_quat(quats[:, j]))(t_out).as_quat()
-        for a in range(3):
-            tr_out[:, j, a] = np.interp(t_out, t_in, translations[:, j, a])
-    return Rotation.from_quat(q_out.reshape(-1, 4)), tr_out

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcmr.errors import ConfigError, DataError
+from mcmr.core.errors import ConfigError, DataError
 from mcmr.io.atomic import atomic_write_all
 
 DATA_ENV = "MCMR_DATA_DIR"

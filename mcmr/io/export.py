@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mcmr.checks import is_positive
-from mcmr.errors import ValidationError
+from mcmr.body.kinematics import min_rotation
+from mcmr.core.checks import is_positive
+from mcmr.core.errors import ValidationError
 from mcmr.io.atomic import atomic_write_text
 from mcmr.io.motion_file import SourceFrames
 
@@ -41,24 +42,6 @@ class _Node:
     end_site: bool
     glob: np.ndarray | None = None  # (n, 3, 3)
     leaf: np.ndarray | None = None  # (3,) metres: End Site offset of a kept leaf joint
-
-
-def min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) smallest rotations taking directions a (n, 3) onto b (n, 3)."""
-    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
-    axis = np.cross(a, b)
-    s = np.linalg.norm(axis, axis=-1)
-    c = np.einsum("ni,ni->n", a, b)
-    angle = np.arctan2(s, c)
-    # Opposite directions: any axis perpendicular to a.
-    flip = s < 1e-12
-    if flip.any():
-        trial = np.where(np.abs(a[flip, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
-        axis[flip] = np.cross(a[flip], trial)
-        axis[flip] /= np.linalg.norm(axis[flip], axis=-1, keepdims=True)
-    unit = np.where(s[:, None] > 1e-12, axis / np.maximum(s, 1e-300)[:, None], axis)
-    return Rotation.from_rotvec(unit * angle[:, None]).as_matrix()
 
 
 def export_nodes(

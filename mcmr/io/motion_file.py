@@ -15,14 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from mcmr.checks import is_positive
-from mcmr.conventions import HANDEDNESS, MIRROR_X, to_canonical
-from mcmr.errors import ConfigError
+from mcmr.body.joints import JointSelection, select_joints
+from mcmr.body.kinematics import forward_kinematics, resample_transforms
+from mcmr.core.checks import is_positive
+from mcmr.core.conventions import HANDEDNESS, MIRROR_X, to_canonical
+from mcmr.core.errors import ConfigError
+from mcmr.core.limits import Limits, check_load
+from mcmr.core.motion import Motion
 from mcmr.io.asf import AsfAmcData, read_asf_amc
-from mcmr.io.bvh import BvhData, forward_kinematics, local_transforms, read_bvh, resample_transforms
-from mcmr.joints import JointSelection, select_joints
-from mcmr.limits import Limits, check_load
-from mcmr.motion import Motion
+from mcmr.io.bvh import BvhData, local_transforms, read_bvh
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,7 @@ class LoadOptions:
         start, stop: frame range [start, stop) in file frames after dropping row 0 (stop None: end).
         fps: resample to this rate (None: keep the file's).
         up_axis: the file's up axis ('y' or 'z'): the root's transform is turned into mcmr's
-            +Y-up frame before forward kinematics (:func:`mcmr.conventions.to_canonical`).
+            +Y-up frame before forward kinematics (:func:`mcmr.core.conventions.to_canonical`).
         handedness: 'right', or 'left': every local transform is mirrored in x first
             (rotations conjugated by the mirror, offsets and translations mirrored), so the
             motion is the same motion in a right-handed frame, with proper rotations.
@@ -158,7 +159,7 @@ def source_frames(
     data: MotionData, options: LoadOptions, selection: JointSelection
 ) -> SourceFrames:
     """The motion of ``data`` and the source rotations of its kept joints."""
-    from mcmr.joints import selection_indices
+    from mcmr.body.joints import selection_indices
 
     data = renamed(data, options.rename)
     motion, glob = _fk(data, options, selection)

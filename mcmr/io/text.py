@@ -27,7 +27,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
 
-from mcmr.errors import FileFormatError
+from mcmr.core.errors import FileFormatError
 
 CHUNK_BYTES = 1 << 18
 """Bytes read (and characters split) at a time: the most a parser reads past a bad line."""

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pandas as pd
 
-from mcmr.errors import McmrError
+from mcmr.core.errors import McmrError
+from mcmr.experiments.provenance import header_lines, jobs_blas, provenance
 from mcmr.io.atomic import atomic_write_text
-from mcmr.provenance import header_lines, jobs_blas, provenance
-from mcmr.report import plots
+from mcmr.present import plots
 from mcmr.report.collect import collect, long_format, status_counts
 from mcmr.report.tables import quality_table, table_1a, table_1b, table_1c, to_markdown, write_table
 
@@ -50,7 +50,7 @@ def load_jobs(sweep_dirs: list[Path]) -> pd.DataFrame:
 
 def _contact(sequence: str) -> list[str] | None:
     try:
-        from mcmr.compose import compose_run_config
+        from mcmr.experiments.compose import compose_run_config
 
         return compose_run_config(f"sequence={sequence}").sequence.contact
     except Exception:  # noqa: BLE001 - an unknown sequence just has no contact frame
@@ -106,9 +106,10 @@ def write_figures(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
 
 
 def write_views(df: pd.DataFrame, out: Path, footer: str) -> list[Path]:
-    """One 3D page per sequence (:func:`mcmr.view.write_view`): the Figure-4 case (A at 2.0x,
+    """One 3D page per sequence (:func:`mcmr.present.view.write_view`): the Figure-4 case (A at
+    2.0x,
     the shortest clip, N = 12), one run per method in Figure 4's order."""
-    from mcmr.view import write_view
+    from mcmr.present.view import write_view
 
     made: list[Path] = []
     ok = df[df["status"] == "ok"]
@@ -167,7 +168,7 @@ def write_index_html(out: Path, title: str, header: list[str], tables: list[tupl
 
 
 def jobs_blas_of(df: pd.DataFrame) -> str:
-    """The BLAS threads and kernels the jobs of ``df`` ran with (see mcmr.threads)."""
+    """The BLAS threads and kernels the jobs of ``df`` ran with (see mcmr.core.threads)."""
     threads, kernels = (
         list(df[c]) if c in df else [] for c in ("blas_threads_actual", "blas_kernel")
     )

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from mcmr.config import is_safe_name
-from mcmr.errors import DataError
-from mcmr.pipeline import METRICS_JSON, OUTPUT_NPZ, STATUS_JSON
-from mcmr.sweep import expected_jobs
+from mcmr.core.errors import DataError
+from mcmr.experiments.config import is_safe_name
+from mcmr.experiments.sweep import expected_jobs
+from mcmr.runs.jobdir import METRICS_JSON, OUTPUT_NPZ, STATUS_JSON
 
 STATUSES = ("ok", "failed", "incomplete", "missing")
 ID_COLUMNS = ("job", "status", "error", "overrides")

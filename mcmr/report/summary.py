@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from mcmr.paper import TABLE1
+from mcmr.report.paper import TABLE1
 
 
 @dataclass

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from mcmr.io.atomic import atomic_write_text
-from mcmr.paper import paper_row
+from mcmr.report.paper import paper_row
 
 QUALITY = {
     "interaction_err_mean": "interaction error, mean (m)",

@@ -1,0 +1,389 @@
+"""Hard per-frame constraints beside the bone lengths: planted feet (equalities), the floor and
+non-penetration between characters (inequalities, by an active set inside the outer loop).
+
+Each constraint gives, at the current iterate, rows ``a . x_i = r`` over one frame's unknowns
+(:class:`RowBlock`); the optimiser stacks every constraint's rows into the solver's per-frame
+null space and hands each constraint the multipliers of its own rows back. Sign convention:
+``Q x - c + A^T lam = 0``; a row written as ``a . x >= r`` that holds the solution (the energy
+would cross it) has ``lam < 0``; one with ``lam > 0`` is released.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mcmr.body.geometry import segment_closest
+from mcmr.core.conventions import UP_AXIS
+from mcmr.core.scene import Scene
+from mcmr.energy.operators import FrameRows
+from mcmr.energy.terms import StepContext, planted_height
+
+RELEASE_EPS = 1e-9
+"""A multiplier above this releases an inequality row (it pushes the solution into it)."""
+
+PARALLEL_COS = 0.999
+"""Rows of one frame closer than this in direction (cosine) count as one constraint."""
+
+
+def _distinct_rows(frames: np.ndarray, A: np.ndarray, rhs: np.ndarray):
+    """Per frame, the rows to keep (most demanding first) among nearly parallel ones, and for
+    every row the index (into the kept rows) of the row that stands for it."""
+    unit = A / np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-300)
+    order = np.lexsort((-rhs, frames))
+    keep: list[int] = []
+    owner = np.empty(len(frames), dtype=np.int64)
+    start = 0
+    for i in order:
+        if keep and frames[keep[-1]] != frames[i]:
+            start = len(keep)
+        hit = -1
+        for q in range(start, len(keep)):
+            if unit[keep[q]] @ unit[i] > PARALLEL_COS:
+                hit = q
+                break
+        if hit < 0:
+            keep.append(int(i))
+            hit = len(keep) - 1
+        owner[i] = hit
+    return np.asarray(keep, dtype=np.int64), owner
+
+
+@dataclass
+class RowBlock:
+    """Rows of one constraint: ``A[r] . x_{frames[r]} = rhs[r]`` (A over one frame, (R, 3m))."""
+
+    frames: np.ndarray
+    A: np.ndarray
+    rhs: np.ndarray
+
+    @staticmethod
+    def empty(m: int) -> RowBlock:
+        return RowBlock(np.zeros(0, dtype=np.int64), np.zeros((0, 3 * m)), np.zeros(0))
+
+
+def stack_rows(n: int, m: int, blocks: list[RowBlock]) -> tuple[FrameRows, list[tuple]]:
+    """All blocks as one :class:`FrameRows`, and each block's (frame, slot) of its rows."""
+    frames = np.concatenate([b.frames for b in blocks]) if blocks else np.zeros(0, np.int64)
+    count = np.bincount(frames, minlength=n).astype(np.int64)
+    E = int(count.max()) if len(frames) else 0
+    A, r = np.zeros((n, E, 3 * m)), np.zeros((n, E))
+    order = np.argsort(frames, kind="stable")
+    slot = np.empty(len(frames), dtype=np.int64)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    slot[order] = np.arange(len(frames)) - start[frames[order]]
+    rows = np.concatenate([b.A for b in blocks]) if blocks else np.zeros((0, 3 * m))
+    rhs = np.concatenate([b.rhs for b in blocks]) if blocks else np.zeros(0)
+    A[frames, slot], r[frames, slot] = rows, rhs
+    where, k = [], 0
+    for b in blocks:
+        where.append((frames[k : k + len(b.frames)], slot[k : k + len(b.frames)]))
+        k += len(b.frames)
+    return FrameRows(A, r, count), where
+
+
+class Constraint:
+    """Rows at the current iterate; ``release`` takes their multipliers (inequalities).
+
+    ``tolerance``: the violation (m) the final step accepts."""
+
+    name = "constraint"
+    couples_characters = False
+    tolerance = 1e-4
+
+    def rows(self, x: np.ndarray, ctx: StepContext) -> RowBlock:
+        raise NotImplementedError
+
+    def release(self, lam: np.ndarray) -> None:
+        """Multipliers of the rows last returned by :meth:`rows` (same order)."""
+
+    def violation(self, x: np.ndarray, ctx: StepContext) -> float:
+        """Largest violation at ``x`` (n, m, 3), metres (0 if satisfied)."""
+        raise NotImplementedError
+
+    def frame_violation(self, x: np.ndarray, ctx: StepContext) -> np.ndarray:
+        """(n,) largest violation per frame, metres."""
+        return np.zeros(x.shape[0])
+
+    def describe(self, frame: int, scene: Scene, ctx: StepContext) -> list[str]:
+        """This constraint's rows at ``frame``, in words (for an error that says what holds a
+        frame that does not converge)."""
+        return []
+
+
+def _who(scene: Scene, j: int) -> str:
+    return f"{scene.characters[scene.character[j]].name}/{scene.joint_names[j]}"
+
+
+def _unit_rows(m: int, joints: np.ndarray, axis: int) -> np.ndarray:
+    A = np.zeros((len(joints), 3 * m))
+    A[np.arange(len(joints)), 3 * joints + axis] = 1.0
+    return A
+
+
+class ContactConstraint(Constraint):
+    """A planted foot joint's height is the source's, scaled about the floor with its character
+    (the step's factor): ``y = floor + s_c (y_src - floor)``, never below the floor."""
+
+    name = "contacts"
+
+    def __init__(self, scene: Scene, planted: np.ndarray, floor: float) -> None:
+        self.f, self.j = np.nonzero(planted)  # planted: (n, m) over stacked joints
+        self.src_h = scene.positions[self.f, self.j, UP_AXIS]
+        self.char = scene.character[self.j]
+        self.floor = floor
+        self.A = _unit_rows(scene.n_joints, self.j, UP_AXIS)
+
+    def targets(self, ctx: StepContext) -> np.ndarray:
+        return planted_height(self.src_h, self.char, self.floor, ctx.scale)
+
+    def rows(self, x, ctx):
+        return RowBlock(self.f, self.A, self.targets(ctx))
+
+    def violation(self, x, ctx):
+        if not len(self.f):
+            return 0.0
+        return float(np.abs(x[self.f, self.j, UP_AXIS] - self.targets(ctx)).max())
+
+    def frame_violation(self, x, ctx):
+        out = np.zeros(x.shape[0])
+        if len(self.f):
+            np.maximum.at(out, self.f, np.abs(x[self.f, self.j, UP_AXIS] - self.targets(ctx)))
+        return out
+
+    def describe(self, frame, scene, ctx):
+        on = self.f == frame
+        h = self.targets(ctx)[on]
+        pairs = zip(self.j[on], h, strict=True)
+        return [f"planted foot {_who(scene, j)} held at {v:.3f} m" for j, v in pairs]
+
+
+class FloorConstraint(Constraint):
+    """No joint below the floor: ``y >= floor``, rows for the active (frame, joint) pairs.
+
+    A pair becomes active when the iterate puts it below the floor and stays active until its
+    multiplier releases it. Pairs that a contact already fixes are left out (their target is
+    never below the floor).
+    """
+
+    name = "floor"
+
+    def __init__(self, n: int, m: int, floor: float, skip: np.ndarray | None = None) -> None:
+        self.active = np.zeros((n, m), dtype=bool)
+        self.skip = np.zeros((n, m), dtype=bool) if skip is None else skip
+        self.floor, self.m = floor, m
+        self._last = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+
+    def rows(self, x, ctx):
+        self.active |= (x[..., UP_AXIS] < self.floor - 1e-9) & ~self.skip
+        f, j = np.nonzero(self.active)
+        self._last = (f, j)
+        return RowBlock(f, _unit_rows(self.m, j, UP_AXIS), np.full(len(f), self.floor))
+
+    def release(self, lam):
+        f, j = self._last
+        out = lam > RELEASE_EPS
+        self.active[f[out], j[out]] = False
+
+    def violation(self, x, ctx):
+        return float(max(0.0, (self.floor - x[..., UP_AXIS]).max()))
+
+    def frame_violation(self, x, ctx):
+        return np.maximum(0.0, (self.floor - x[..., UP_AXIS]).max(axis=1))
+
+    def describe(self, frame, scene, ctx):
+        js = np.flatnonzero(self.active[frame])
+        return [f"{_who(scene, j)} on the floor" for j in js]
+
+
+class LiftConstraint(Constraint):
+    """No character rises above its scaled source height over the floor: on every frame, the
+    joint of each character that is lowest in the source stays at most ``margin`` above its
+    source height scaled about the floor with the character (the step's factor):
+    ``y <= max(floor + s_c (y_src - floor), floor) + margin``, rows for the active (frame,
+    character) pairs (active set as for the floor). A bound on the lowest source joint bounds
+    the lowest output joint: ``min_j y_j <= y_{j*}``. Planted joints (held by their contact
+    row) are left out, and, with ``height``, frames where the character's lowest source joint
+    is more than ``height`` above the floor (carried, or in the air: another character may
+    have to lift it, as a giant's back lifts the person it carries)."""
+
+    name = "lift"
+
+    def __init__(
+        self,
+        scene: Scene,
+        floor: float,
+        margin: float,
+        skip: np.ndarray | None,
+        height: float | None = None,
+    ) -> None:
+        y = scene.positions[..., UP_AXIS]  # (n, m)
+        f_all, j_all = [], []
+        for c in range(scene.n_characters):
+            sl = scene.joint_slice(c)
+            low = sl.start + np.argmin(y[:, sl], axis=1)
+            frames = np.arange(scene.n_frames)
+            if height is not None:  # only where the character is on the ground in the source
+                on = y[frames, low] - floor <= height
+                frames, low = frames[on], low[on]
+            f_all.append(frames)
+            j_all.append(low)
+        f, j = np.concatenate(f_all), np.concatenate(j_all)
+        if skip is not None:
+            keep = ~skip[f, j]
+            f, j = f[keep], j[keep]
+        self.f, self.j = f, j
+        self.src_h = y[f, j]
+        self.char = scene.character[j]
+        self.floor, self.margin, self.m = floor, margin, scene.n_joints
+        self.active = np.zeros(len(f), dtype=bool)
+        self._last = np.zeros(0, np.int64)
+
+    def bounds(self, ctx: StepContext) -> np.ndarray:
+        return planted_height(self.src_h, self.char, self.floor, ctx.scale) + self.margin
+
+    def rows(self, x, ctx):
+        h = self.bounds(ctx)
+        self.active |= x[self.f, self.j, UP_AXIS] > h + 1e-9
+        on = np.flatnonzero(self.active)
+        self._last = on
+        return RowBlock(self.f[on], _unit_rows(self.m, self.j[on], UP_AXIS), h[on])
+
+    def release(self, lam):
+        # the row holds the joint down while lam > 0 (the energy would lift it)
+        self.active[self._last[lam < -RELEASE_EPS]] = False
+
+    def violation(self, x, ctx):
+        if not len(self.f):
+            return 0.0
+        return float(max(0.0, (x[self.f, self.j, UP_AXIS] - self.bounds(ctx)).max()))
+
+    def frame_violation(self, x, ctx):
+        out = np.zeros(x.shape[0])
+        if len(self.f):
+            np.maximum.at(
+                out, self.f, np.maximum(0.0, x[self.f, self.j, UP_AXIS] - self.bounds(ctx))
+            )
+        return out
+
+    def describe(self, frame, scene, ctx):
+        on = (self.f == frame) & self.active
+        h = self.bounds(ctx)[on]
+        return [f"{_who(scene, j)} held down at {v:.3f} m (no lift above the source)"
+                for j, v in zip(self.j[on], h, strict=True)]  # fmt: skip
+
+
+TOUCH_MIN = 0.005
+"""A touching bone pair whose axes come closer than this (m) in the source gets no row (its
+normal is undefined there)."""
+
+
+class CollisionConstraint(Constraint):
+    """Capsules (one per bone, radius scaled with its character) of different characters do
+    not overlap: ``n . (p - q) >= r_a + r_b`` at the closest points p, q of the two axes, with
+    n, p's and q's bone parameters fixed at the iterate (re-linearised every iteration).
+    """
+
+    name = "collisions"
+    couples_characters = True
+    tolerance = 1e-3  # capsules are a body's approximation at the centimetre level
+
+    def __init__(self, scene: Scene, radius: np.ndarray, touch: bool = False) -> None:
+        self.source, self.touch = scene.positions, touch
+        bc = scene.bone_character
+        self.ia, self.ib = np.nonzero(bc[:, None] < bc[None, :])  # bone pairs across characters
+        self.bones, self.radius, self.bc = scene.bones, radius, bc
+        self.m = scene.n_joints
+        self.active = np.zeros((scene.n_frames, len(self.ia)), dtype=bool)
+        self._last = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+
+    def _geometry(self, x: np.ndarray, ctx: StepContext):
+        """Closest points of the bone pairs that can touch, and of the active ones.
+
+        Broad phase (exact): a pair whose axes' midpoints are farther apart than the two half
+        lengths plus the radii cannot overlap, since every point of an axis lies within half
+        its length of its midpoint. Returns the candidates' frame and pair indices (f, k),
+        their axes' end points (c, 3) each, s, t, distance d and radius sum rr (c,)."""
+        b = self.bones
+        j0, j1 = x[:, b[:, 0]], x[:, b[:, 1]]  # (n, bones, 3)
+        mid, half = 0.5 * (j0 + j1), 0.5 * np.linalg.norm(j1 - j0, axis=-1)
+        r = self.radius * ctx.scale[self.bc]
+        reach = half[:, self.ia] + half[:, self.ib] + (r[self.ia] + r[self.ib])
+        g = mid[:, self.ia] - mid[:, self.ib]
+        near = np.einsum("...i,...i->...", g, g) < reach * reach
+        f, k = np.nonzero(near | self.active)
+        ia, ib = self.ia[k], self.ib[k]
+        ends = j0[f, ia], j1[f, ia], j0[f, ib], j1[f, ib]
+        s, t, d = segment_closest(*ends)
+        rr = r[ia] + r[ib]
+        if self.touch:  # as close as the axes are in the source, where that is closer
+            v = self.source
+            src_ends = v[f, b[ia, 0]], v[f, b[ia, 1]], v[f, b[ib, 0]], v[f, b[ib, 1]]
+            d_src = segment_closest(*src_ends)[2]
+            rr = np.minimum(rr, d_src)
+            rr = np.where(rr < TOUCH_MIN, -np.inf, rr)  # touching axes: no row
+        return f, k, ends, s, t, d, rr
+
+    def rows(self, x, ctx):
+        if not len(self.ia):
+            return RowBlock.empty(self.m)
+        f, k, (a0, a1, b0, b1), s, t, d, rr = self._geometry(x, ctx)
+        self.active[f[d < rr], k[d < rr]] = True
+        on = self.active[f, k] & np.isfinite(rr)
+        f, k, a0, a1, b0, b1, s, t, rr = (v[on] for v in (f, k, a0, a1, b0, b1, s, t, rr))
+        self._last = (f, k)
+        if not len(f):
+            return RowBlock.empty(self.m)
+        p = a0 + s[:, None] * (a1 - a0)
+        q = b0 + t[:, None] * (b1 - b0)
+        nrm = p - q
+        ln = np.linalg.norm(nrm, axis=-1, keepdims=True)
+        # Coincident axes have no normal: push along the line between the two bones' midpoints.
+        mid = 0.5 * (a0 + a1 - b0 - b1)
+        nrm = np.where(ln > 1e-9, nrm / np.maximum(ln, 1e-300), mid)
+        nrm /= np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-300)
+        A = np.zeros((len(f), 3 * self.m))
+        b = self.bones
+        r = np.arange(len(f))
+        for joint, coef in (
+            (b[self.ia[k], 0], 1 - s),
+            (b[self.ia[k], 1], s),
+            (b[self.ib[k], 0], -(1 - t)),
+            (b[self.ib[k], 1], -t),
+        ):
+            for a in range(3):
+                np.add.at(A, (r, 3 * joint + a), coef * nrm[:, a])
+        # Pairs of adjacent bones whose closest points sit at their shared joint give (nearly)
+        # the same row with different radii: keep, per frame, the most demanding of rows that
+        # are parallel to within PARALLEL_COS (they share its multiplier).
+        rhs = rr
+        keep, owner = _distinct_rows(f, A, rhs)
+        self._inverse = owner
+        return RowBlock(f[keep], A[keep], rhs[keep])
+
+    def release(self, lam):
+        f, k = self._last
+        if not len(f):
+            return
+        out = lam[self._inverse] > RELEASE_EPS
+        self.active[f[out], k[out]] = False
+
+    def violation(self, x, ctx):
+        if not len(self.ia):
+            return 0.0
+        *_, d, rr = self._geometry(x, ctx)
+        return float(max(0.0, (rr - d).max(initial=0.0)))
+
+    def frame_violation(self, x, ctx):
+        out = np.zeros(x.shape[0])
+        if len(self.ia):
+            f, _, _, _, _, d, rr = self._geometry(x, ctx)
+            np.maximum.at(out, f, np.maximum(0.0, rr - d))
+        return out
+
+    def describe(self, frame, scene, ctx):
+        ks = np.flatnonzero(self.active[frame])
+        b = self.bones
+        return [f"{_who(scene, b[self.ia[k], 0])} kept clear of {_who(scene, b[self.ib[k], 0])}"
+                for k in ks]  # fmt: skip

@@ -1,0 +1,275 @@
+"""Energy terms of the space-time problem: each a weighted least-squares term with a fixed
+operator and weights and a target that may change per morph step.
+
+A term is ``1/2 (A x - t)^T diag(w) (A x - t)``; the optimiser sums their normal matrices once
+(the Hessian Q) and their right-hand sides ``A^T W t`` per step, never naming a term. Each term
+says whether it couples characters other than through the interaction mesh's edges (which the
+group split reads itself), so that splitting a scene into independent groups stays exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from mcmr.core.conventions import UP_AXIS
+from mcmr.core.scene import Scene
+from mcmr.energy.operators import (
+    QuadraticTerm,
+    flat_index,
+    joint_selector,
+    laplacian_operator,
+    second_difference_operator,
+)
+from mcmr.model.mesh import InteractionMeshes, laplacian_weights
+
+
+@dataclass(frozen=True)
+class StepContext:
+    """What a morph step asks for.
+
+    Attributes:
+        step: 1..n_steps; frac = step / n_steps.
+        lengths: (B,) bone lengths of this step, metres.
+        scale: (C,) each character's size factor at this step (1 at the source).
+        roots: (n, C, 3) root targets of this step (height scaled about the floor).
+        final_scale: (C,) each character's size factor at the last step.
+        prev_scale: (C,) each character's size factor at the previous step (1 before the
+            first).
+    """
+
+    step: int
+    n_steps: int
+    lengths: np.ndarray
+    scale: np.ndarray
+    roots: np.ndarray
+    final_scale: np.ndarray
+    prev_scale: np.ndarray | None = None
+
+    @property
+    def frac(self) -> float:
+        return self.step / self.n_steps
+
+    @property
+    def last(self) -> bool:
+        return self.step == self.n_steps
+
+
+class Term:
+    """An energy term: fixed ``quad`` (operator, weights) and a per-step target."""
+
+    name: str = "term"
+    couples_characters: bool = False
+    quad: QuadraticTerm
+
+    def target(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
+        """The target at morph step ``ctx`` given the previous step's result ``x`` (n, m, 3)."""
+        return self.quad.target
+
+    def rhs(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
+        return self.quad.A.T @ (self.quad.w * self.target(ctx, x))
+
+
+class LaplacianTerm(Term):
+    """Stiffness-weighted Laplacian deformation on the interaction meshes.
+
+    Targets (``mode``), all with the weights of the source's meshes:
+
+    - 'source': the source's Laplacian coordinates (the paper's Eq. 3).
+    - 'previous_step': measured on the previous morph step's result (mcmr's default for the
+      paper's methods; docs/method.md).
+    - 'scaled': the source's, with each edge inside character c scaled by c's size factor at
+      the step, and edges between characters by ``cross`` ('one': unscaled; 'mean': the mean
+      of the two factors).
+    - 'scaled_previous': the previous step's result, each edge scaled by the growth of its
+      character(s) since that step (the same ``cross`` rule on the ratios): as consistent
+      with the bones as 'scaled', and as gradual as 'previous_step'.
+    """
+
+    name = "laplacian"
+    couples_characters = False  # only through the mesh edges: the group split reads those
+
+    def __init__(
+        self, scene: Scene, meshes: InteractionMeshes, S: np.ndarray, mode: str, cross: str
+    ) -> None:
+        n, m = scene.n_frames, scene.n_joints
+        V = scene.positions
+        self.L = laplacian_operator(meshes, V)
+        self.source_target = self.L @ V.ravel()
+        self.quad = QuadraticTerm("laplacian", self.L, np.tile(S.ravel(), n), self.source_target)
+        self.source = V
+        self.mode, self.cross = mode, cross
+        self.n_characters = scene.n_characters
+        if mode in ("scaled", "scaled_previous"):
+            fr = np.concatenate([np.full(len(e), i) for i, e in enumerate(meshes.edges)])
+            e = np.concatenate(meshes.edges)
+            w = np.concatenate([laplacian_weights(V[i], ed) for i, ed in enumerate(meshes.edges)])
+            # One weighted edge-difference operator per (character, character) class of edges:
+            # a step's target is their sum, each times its class's factor.
+            j, k = fr * m + e[:, 0], fr * m + e[:, 1]  # row j: w (x_j - x_k)
+            cj, ck = scene.character[e[:, 0]], scene.character[e[:, 1]]
+            self._classes = []
+            for a, b in sorted(set(zip(cj.tolist(), ck.tolist(), strict=True))):
+                on = (cj == a) & (ck == b)
+                D = sp.csr_matrix(
+                    (np.r_[w[on], -w[on]], (np.r_[j[on], j[on]], np.r_[j[on], k[on]])),
+                    shape=(n * m, n * m),
+                )
+                self._classes.append((a, b, D))
+
+    def _class_factor(self, a: int, b: int, factor: np.ndarray) -> float:
+        if a == b:
+            return float(factor[a])
+        return 1.0 if self.cross == "one" else 0.5 * float(factor[a] + factor[b])
+
+    def scaled_target(self, X: np.ndarray, factor: np.ndarray) -> np.ndarray:
+        """Laplacian coordinates of positions X (n, m, 3) with edges scaled by ``factor`` (C,)."""
+        X2 = X.reshape(-1, 3)
+        out = sum(self._class_factor(a, b, factor) * (D @ X2) for a, b, D in self._classes)
+        return np.asarray(out).ravel()
+
+    def target(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
+        if self.mode == "scaled":
+            return self.scaled_target(self.source, ctx.scale)
+        if self.mode == "scaled_previous":
+            prev = ctx.prev_scale
+            if prev is None:  # a context built by hand
+                prev = 1.0 + (ctx.step - 1) / ctx.n_steps * (ctx.final_scale - 1.0)
+            base = self.source if ctx.step == 1 else x
+            return self.scaled_target(base, ctx.scale / prev)
+        if self.mode == "previous_step" and ctx.step > 1:
+            return self.L @ x.ravel()
+        return self.source_target
+
+
+class AccelerationTerm(Term):
+    """Second differences of every joint: absolute (target 0) or relative to the source's."""
+
+    name = "acceleration"
+
+    def __init__(self, scene: Scene, w_acc: float, relative: bool, dt: float | None) -> None:
+        n, m = scene.n_frames, scene.n_joints
+        D = second_difference_operator(n, m, dt)
+        t = D @ scene.positions.ravel() if relative else np.zeros(D.shape[0])
+        self.quad = QuadraticTerm("acceleration", D, np.full(D.shape[0], w_acc), t)
+
+
+class PinTerm(Term):
+    """Soft pull of every root toward its height-scaled source trajectory (the step's)."""
+
+    name = "pin"
+
+    def __init__(self, scene: Scene, weight: float) -> None:
+        P = joint_selector(scene.roots, scene.n_frames, scene.n_joints)
+        self.quad = QuadraticTerm(
+            "pin", P, np.full(P.shape[0], weight), P @ scene.positions.ravel()
+        )
+
+    def target(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
+        return ctx.roots.ravel()
+
+
+def planted_height(src_h: np.ndarray, char: np.ndarray, floor: float, scale: np.ndarray):
+    """Height of planted foot joints at a morph step (metres): the source's height ``src_h``,
+    scaled about the floor with each joint's character ``char`` (``scale[char]``), never
+    below the floor."""
+    return np.maximum(floor + scale[char] * (src_h - floor), floor)
+
+
+class SlideTerm(Term):
+    """Planted feet do not slide: frame-to-frame motion of a foot joint within a stance
+    (consecutive planted frames). Horizontal target 0; vertical target the change of the
+    planted height the contact constraint holds at both frames, so the vertical part is zero
+    on the feasible set and changes no solution. It is there so that every axis block of Q is
+    the same (the schur solver then factors one matrix for the three axes: docs/performance.md).
+    Couples frames one apart, joint by joint and axis by axis (diagonal blocks), as the banded
+    solver needs."""
+
+    name = "slide"
+
+    def __init__(
+        self, scene: Scene, joints: np.ndarray, planted: np.ndarray, w: float, floor: float
+    ) -> None:
+        m = scene.n_joints
+        both = planted[:-1] & planted[1:]  # (n-1, J): frames i and i+1 of one stance
+        f, j = np.nonzero(both)
+        k = np.arange(len(f))
+        rows, cols, vals = [], [], []
+        for a in range(3):
+            rows += [a * len(f) + k] * 2
+            cols += [flat_index(f + 1, joints[j], a, m), flat_index(f, joints[j], a, m)]
+            vals += [np.ones(len(f)), -np.ones(len(f))]
+        A = sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(3 * len(f), 3 * m * scene.n_frames),
+        )
+        self.quad = QuadraticTerm("slide", A, np.full(3 * len(f), w), np.zeros(3 * len(f)))
+        self._f, self._j, self._floor = f, j, floor
+        self._src_h = scene.positions[:, joints, UP_AXIS]  # (n, J)
+        self._char = scene.character[joints]
+
+    def target(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
+        h = planted_height(self._src_h, self._char, self._floor, ctx.scale)
+        t = np.zeros(self.quad.A.shape[0])
+        n_pairs = len(self._f)
+        t[UP_AXIS * n_pairs : (UP_AXIS + 1) * n_pairs] = (
+            h[self._f + 1, self._j] - h[self._f, self._j]
+        )
+        return t
+
+
+class InteractionTerm(Term):
+    """End effectors of different characters in contact in the source (closer than the
+    contact threshold) keep their source offset: ``x_a - x_b -> v_a - v_b`` per axis, on
+    those frames. Within one frame, axis by axis: the banded structure is kept."""
+
+    name = "interaction"
+    couples_characters = True
+
+    def __init__(self, scene: Scene, pairs: np.ndarray, w: float) -> None:
+        n, m = scene.n_frames, scene.n_joints
+        f, a, b = pairs[:, 0], pairs[:, 1], pairs[:, 2]
+        K = len(f)
+        rows = np.arange(3 * K)
+        fa = np.repeat(f, 3)
+        ax = np.tile(np.arange(3), K)
+        ca = flat_index(fa, np.repeat(a, 3), ax, m)
+        cb = flat_index(fa, np.repeat(b, 3), ax, m)
+        A = sp.csr_matrix(
+            (np.r_[np.ones(3 * K), -np.ones(3 * K)], (np.r_[rows, rows], np.r_[ca, cb])),
+            shape=(3 * K, 3 * m * n),
+        )
+        V = scene.positions
+        t = (V[f, a] - V[f, b]).ravel()
+        self.quad = QuadraticTerm("interaction", A, np.full(3 * K, w), t)
+
+
+class AnchorTerm(Term):
+    """An unscaled character away from every other character stays its source: joint by joint
+    ``1/2 w(f) |x_j - v_j|^2`` for the joints of every character whose size factor is 1, with
+    ``w(f) = weight * clip((d(f) - near) / (far - near), 0, 1)``, d(f) the source distance from
+    the character's joints to the nearest joint of another character at frame f: no pull where
+    they interact, the full pull where they are ``far`` apart. Diagonal (within a frame, one
+    joint, every axis alike): the linear solvers' structure is kept."""
+
+    name = "anchor"
+
+    def __init__(
+        self, scene: Scene, final_scale: np.ndarray, weight: float, near: float, far: float
+    ) -> None:
+        n, m = scene.n_frames, scene.n_joints
+        V = scene.positions
+        w = np.zeros((n, m))
+        for c in np.flatnonzero(np.isclose(final_scale, 1.0)):
+            own = scene.character == c
+            if own.all():
+                continue
+            a, b = V[:, own], V[:, ~own]
+            d = np.sqrt(((a[:, :, None] - b[:, None]) ** 2).sum(-1)).min(axis=(1, 2))  # (n,)
+            ramp = np.clip((d - near) / max(far - near, 1e-9), 0.0, 1.0)
+            w[:, own] = weight * ramp[:, None]
+        on = np.flatnonzero(np.repeat(w.ravel(), 3) > 0)
+        A = sp.csr_matrix((np.ones(len(on)), (np.arange(len(on)), on)), shape=(len(on), 3 * m * n))
+        self.quad = QuadraticTerm("anchor", A, np.repeat(w.ravel(), 3)[on], V.ravel()[on])

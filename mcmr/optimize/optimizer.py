@@ -1,0 +1,262 @@
+"""The outer iteration: k morph steps, each a sequence of linearised solves.
+
+Per linearisation the bone lengths are linearised at the iterate, every constraint gives its
+rows at the iterate, the linear solver solves the equality-constrained QP, inequality
+constraints take their multipliers back (active set), and a step that raised the bone error is
+shortened (backtracking), or, with ``method.merit``, judged by a merit function where
+backtracking would cut it hard (:mod:`mcmr.optimize.merit`). The final step stops when the bones
+are within ``tol``, every constraint is met to ``VIOLATION_TOL`` and the iterate is stationary
+(relative KKT residual on the exact constraints below ``kkt_tol``).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import logging
+
+import numpy as np
+
+from mcmr.core.errors import DependentRowsError, LinearSolveError, SolverError
+from mcmr.energy.constraints import stack_rows
+from mcmr.energy.operators import linearise_bones, relative_bone_error
+from mcmr.energy.terms import StepContext
+from mcmr.linsolve import make_solver
+from mcmr.linsolve.banded import bone_curvature
+from mcmr.linsolve.frames import independent_rows, row_space_bases
+from mcmr.optimize.merit import MAX_STEPS as MERIT_MAX_STEPS
+from mcmr.optimize.merit import merit_step
+from mcmr.optimize.problem import Problem
+from mcmr.optimize.result import Solution
+from mcmr.optimize.settings import DIVERGENCE_ERR, SolverConfig, resolve_kind
+
+log = logging.getLogger("mcmr")
+
+VIOLATION_TOL = 1e-4
+"""Contact, floor and lift constraints must hold to this (metres) at the final step
+(``Constraint.tolerance``; collisions to 1 mm)."""
+
+
+def kkt_residual(problem: Problem, x: np.ndarray, c: np.ndarray, ctx: StepContext) -> float:
+    """Relative KKT residual at ``x`` (n, m, 3): the part of the energy gradient Q x - c outside
+    the span of the exact gradients of the active constraints (bones, contacts, floor,
+    collisions), frame by frame, over max(|c|, |Q x|)."""
+    sc = problem.scene
+    n, m = sc.n_frames, sc.n_joints
+    xf = x.ravel()
+    Qx = problem.Q @ xf
+    g = (Qx - c).reshape(n, 3 * m)
+    extra, _ = stack_rows(n, m, [con.rows(x, ctx) for con in problem.constraints])
+    lin = linearise_bones(x, sc.bones, ctx.lengths)
+    Y = row_space_bases(lin, independent_rows(lin, extra)[0])
+    r = g - np.einsum("nij,nj->ni", Y, np.einsum("nij,ni->nj", Y, g))
+    return float(np.linalg.norm(r) / max(np.linalg.norm(c), np.linalg.norm(Qx), 1e-300))
+
+
+def _backtrack(x, xn, err, prev, bones, lengths, min_step: float = 1.0 / 16):
+    """Halve the step x -> xn while the bone error is above the previous iterate's.
+
+    The linearised iteration ignores the constraints' curvature and can oscillate (shrinking a
+    character to 0.5x on real data: bone error stuck at 0.07-0.25); a shorter step from the
+    previous iterate restores convergence. Used only when the error grew, so iterations whose
+    error falls are untouched.
+    """
+    a = 1.0
+    xt = xn
+    while err > prev and a > min_step:
+        a /= 2
+        xt = x + a * (xn - x)
+        err = float(relative_bone_error(xt, bones, lengths).max())
+    return xt, err
+
+
+def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
+    """Run the morph steps on one connected problem. With ``solver.kind=auto`` the schur
+    solver runs, and where it cannot solve a linearisation (an energy that does not pin every
+    motion alone, dependent rows, conjugate gradients that do not converge) the exact banded
+    solver starts the problem again from its initial state (constraints' active sets
+    included), if ``cfg.fallback`` allows it; the result names the solver that produced it."""
+    kind = resolve_kind(cfg.kind)
+    if cfg.kind != "auto":
+        return _morph(problem, cfg, kind)
+    fresh = copy.deepcopy(problem.constraints)  # the active sets before the first attempt
+    try:
+        return _morph(problem, cfg, kind)
+    except LinearSolveError as e:
+        if not cfg.fallback:
+            raise LinearSolveError(
+                f"{e}; the banded solver could take over but would need more memory than "
+                "limits.memory_gb (set solver.window, or raise limits.memory_gb)"
+            ) from None
+        log.warning("solver.kind=auto: %s; solving with the banded solver instead", e)
+        return _morph(dataclasses.replace(problem, constraints=fresh), cfg, "banded")
+
+
+def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
+    sc = problem.scene
+    n, m = sc.n_frames, sc.n_joints
+    linear = make_solver(kind, cfg.preconditioner)
+    linear.prepare(problem.Q, n, m)
+    x = sc.positions.copy()
+    iters, err, rows = 0, float("inf"), 0
+    step_errors = np.zeros(cfg.morph_steps)
+    sqp, lam_bones, final_iters = None, None, 0
+    filtering = False  # set once a linear solve meets dependent rows
+    for s in range(1, cfg.morph_steps + 1):
+        ctx = problem.context(s, cfg.morph_steps)
+        c = problem.rhs(ctx, x)
+        budget = cfg.max_iter if ctx.last else cfg.iters_per_step
+        prev = float("inf")
+        merit_steps = 0
+        # a step's first linearisation must not leave the bones worse than not moving at all
+        start = float(relative_bone_error(x, sc.bones, ctx.lengths).max())
+        for _ in range(budget):
+            blocks = [con.rows(x, ctx) for con in problem.constraints]
+            extra, where = stack_rows(n, m, blocks)
+            lin = linearise_bones(x, sc.bones, ctx.lengths)
+            kept, keep = extra, extra.mask()
+            if filtering:  # dependent rows seen earlier in this run: drop them first
+                kept, keep = independent_rows(lin, extra)
+            rtol = _inner_rtol(cfg, ctx.last, prev)
+            after = problem.curvature_after
+            curv = None
+            sqp_ok = cfg.fallback or kind == "banded"  # banded fits limits.memory_gb
+            if (
+                ctx.last and sqp_ok and after is not None and final_iters >= after
+                and lam_bones is not None
+            ):  # fmt: skip
+                # a final step that has not converged in `after` linearisations: SQP steps
+                # (the bones' curvature added to the energy; the exact banded solver)
+                if sqp is None:
+                    sqp = make_solver("banded")
+                    sqp.prepare(problem.Q, n, m)
+                curv = bone_curvature(lin, lam_bones, x)
+
+            def attempt(rows, curv=curv, lin=lin, rtol=rtol, c=c, sqp=sqp):
+                if curv is not None:
+                    return sqp.solve(c, lin, rows, None, curv)
+                return linear.solve(c, lin, rows, rtol)
+
+            try:
+                sol = attempt(kept)
+            except DependentRowsError:  # dropped, never an error; from now on every call
+                filtering = True
+                kept, keep = independent_rows(lin, extra)
+                try:
+                    sol = attempt(kept)
+                except DependentRowsError:  # nearly dependent: a stricter test
+                    kept, keep = independent_rows(lin, extra, 1e-2)
+                    sol = attempt(kept)
+            lam_bones = sol.lam
+            final_iters += int(ctx.last)
+            lam = np.zeros(keep.shape)
+            f, e = np.nonzero(keep)
+            lam[f, e] = sol.lam_extra[f, np.cumsum(keep, axis=1)[f, e] - 1]
+            for con, (f, e) in zip(problem.constraints, where, strict=True):
+                con.release(lam[f, e])
+            rows = extra.total
+            xn = sol.x.reshape(n, m, 3)
+            iters += 1
+            err = float(relative_bone_error(xn, sc.bones, ctx.lengths).max())
+            if cfg.backtrack and err > min(prev, max(start, cfg.tol)):
+                ref = prev if np.isfinite(prev) else max(start, cfg.tol)
+                taken = None
+                if problem.merit and np.isfinite(prev) and merit_steps < MERIT_MAX_STEPS:
+                    taken = merit_step(problem, x, xn, ref, c, ctx, sol)
+                if taken is not None:  # a step the merit function accepts (mcmr.optimize.merit)
+                    (xn, err), merit_steps = taken, merit_steps + 1
+                else:
+                    xn, err = _backtrack(x, xn, err, ref, sc.bones, ctx.lengths)
+            x, prev = xn, err
+            if not np.isfinite(err) or err > DIVERGENCE_ERR:
+                raise SolverError(
+                    f"the outer iteration diverged at morph step {s}/{cfg.morph_steps}, "
+                    f"iteration {iters}: relative bone error {err:.3g}"
+                )
+            if ctx.last and err < cfg.tol:  # then the stationarity test
+                viol = _violation(problem, x, ctx)
+                kkt = kkt_residual(problem, x, c, ctx) if _feasible(problem, x, ctx) else None
+                if kkt is not None and kkt < cfg.kkt_tol:
+                    return _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp)
+        step_errors[s - 1] = err
+    viol = _violation(problem, x, ctx)
+    kkt = kkt_residual(problem, x, c, ctx)
+    name = linear.name + ("+sqp" if sqp is not None else "")
+    return Solution(
+        x, iters, err, kkt, viol, step_errors, rows, name, 1, _linear_iterations(linear),
+        feasible=_feasible(problem, x, ctx), diagnosis=diagnose(problem, x, ctx),
+    )  # fmt: skip
+
+
+def diagnose(problem: Problem, x: np.ndarray, ctx: StepContext, most: int = 6) -> str:
+    """In words, why a final step did not converge: the constraints violated (by how much, at
+    which frames) and, at the frame with the worst bone, what holds it there."""
+    sc = problem.scene
+    out = []
+    for con in problem.constraints:
+        v = con.frame_violation(x, ctx)
+        bad = np.flatnonzero(v > con.tolerance)
+        if len(bad):
+            f = int(bad[np.argmax(v[bad])])
+            out.append(
+                f"{con.name} violated by up to {1e3 * v[f]:.2g} mm on {len(bad)} frame(s) "
+                f"({_frames(bad)}; worst {f})"
+            )
+    err = relative_bone_error(x, sc.bones, ctx.lengths)
+    f, b = np.unravel_index(int(np.argmax(err)), err.shape)
+    held = [d for con in problem.constraints for d in con.describe(int(f), sc, ctx)]
+    bone = f"{sc.characters[sc.bone_character[b]].name}/{sc.joint_names[sc.bones[b, 0]]}"
+    text = f"at frame {f}, where bone {bone} is {err[f, b]:.2g} off, "
+    if held:
+        extra = f" and {len(held) - most} more" if len(held) > most else ""
+        text += "the constraints that hold it: " + "; ".join(held[:most]) + extra
+    else:
+        text += "no contact, floor, lift or collision row holds the frame"
+    return "; ".join([*out, text])
+
+
+def _frames(f: np.ndarray) -> str:
+    """Frame numbers as ranges: '3-7, 12'."""
+    runs, start = [], int(f[0])
+    for a, b in zip(f[:-1], f[1:], strict=True):
+        if b != a + 1:
+            runs.append(f"{start}-{a}" if a > start else f"{start}")
+            start = int(b)
+    runs.append(f"{start}-{f[-1]}" if f[-1] > start else f"{start}")
+    return ", ".join(runs[:5]) + (" ..." if len(runs) > 5 else "")
+
+
+def _inner_rtol(cfg: SolverConfig, last: bool, prev_err: float) -> float | None:
+    """Accuracy asked of an iterative linear solve (None: exact). Only the final step is
+    judged, so intermediate steps stop at ``inexact_rtol``; in the final step the tolerance
+    follows the outer iteration (inexact Newton): three orders below the current bone error,
+    so the linear error never limits the outer convergence, whose tests (bone error, KKT
+    residual) are computed exactly from the iterate."""
+    if cfg.inexact_rtol is None:
+        return None
+    if not last:
+        return cfg.inexact_rtol
+    return max(1e-12, min(cfg.inexact_rtol, 1e-3 * prev_err))
+
+
+def _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp=None) -> Solution:
+    """The converged final step (its error is the last step's); the solver named ``+sqp``
+    where SQP steps finished it."""
+    step_errors[-1] = err
+    name = linear.name + ("+sqp" if sqp is not None else "")
+    return Solution(
+        x, iters, err, kkt, viol, step_errors, rows, name, 1, _linear_iterations(linear)
+    )
+
+
+def _linear_iterations(linear) -> int:
+    return int(sum(getattr(linear, "cg_iterations", ())))
+
+
+def _feasible(problem: Problem, x: np.ndarray, ctx: StepContext) -> bool:
+    """Every constraint holds to its own tolerance (collisions 1 mm, the rest 0.1 mm)."""
+    return all(con.violation(x, ctx) <= con.tolerance for con in problem.constraints)
+
+
+def _violation(problem: Problem, x: np.ndarray, ctx: StepContext) -> float:
+    return max((con.violation(x, ctx) for con in problem.constraints), default=0.0)

@@ -1,0 +1,77 @@
+"""Typed results of a retargeting run and of one solved problem."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mcmr.model.mesh import InteractionMeshes
+
+
+@dataclass
+class RetargetResult:
+    """Output of a retargeting run.
+
+    Attributes:
+        positions: (n, m, 3) retargeted positions, metres.
+        stats: flat diagnostics (times in seconds, iterations, bone error, convergence).
+        meshes: the interaction meshes used (None for the baseline).
+    """
+
+    positions: np.ndarray
+    stats: dict = field(default_factory=dict)
+    meshes: InteractionMeshes | None = None
+
+
+@dataclass
+class Solution:
+    """One problem (a group of characters, or a window) solved by the outer iteration.
+
+    Attributes:
+        x: (n, m, 3) positions, metres.
+        iterations: linearisations over all morph steps.
+        bone_err: largest relative bone error at the end.
+        kkt: relative KKT residual on the exact constraints at the end (stationarity test).
+        violation: largest violation of the contact, floor and collision constraints (m).
+        step_errors: (k,) largest relative bone error after each morph step.
+        active_rows: contact, floor and collision rows active at the end.
+        solver: name of the linear solver ('banded+schur' when parts used different ones).
+        groups: independent problems solved (1 for one group).
+        linear_iterations: conjugate-gradient iterations of an iterative linear solver
+            (``schur``), summed over the linearisations (0 for the direct solvers).
+        feasible: every constraint holds to its own tolerance (``Constraint.tolerance``).
+        diagnosis: where the final step did not converge, why in words (violated constraints,
+            what holds the worst frame; :func:`mcmr.optimize.optimizer.diagnose`).
+    """
+
+    x: np.ndarray
+    iterations: int
+    bone_err: float
+    kkt: float
+    violation: float
+    step_errors: np.ndarray
+    active_rows: int
+    solver: str
+    groups: int = 1
+    linear_iterations: int = 0
+    feasible: bool = True
+    diagnosis: str = ""
+
+    @staticmethod
+    def combine(parts: list[Solution], x: np.ndarray) -> Solution:
+        """Several groups' solutions as one (worst error, most iterations)."""
+        return Solution(
+            x,
+            max(p.iterations for p in parts),
+            max(p.bone_err for p in parts),
+            max(p.kkt for p in parts),
+            max(p.violation for p in parts),
+            np.max([p.step_errors for p in parts], axis=0),
+            sum(p.active_rows for p in parts),
+            "+".join(sorted({p.solver for p in parts})),  # e.g. 'banded+schur' after a fallback
+            sum(p.groups for p in parts),
+            sum(p.linear_iterations for p in parts),
+            all(p.feasible for p in parts),
+            "; ".join(p.diagnosis for p in parts if p.diagnosis),
+        )

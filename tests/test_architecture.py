@@ -1,0 +1,113 @@
+"""The layout is the architecture (README "Layout"): folders are layers, imports flow one way.
+
+The layers contract is import-linter's (``[tool.importlinter]`` in pyproject.toml); these tests
+run it, show that it catches a violation, and check what it does not: no import circle at all
+(also inside a layer, and through imports inside functions), and a short top level.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import grimp
+
+REPO = Path(__file__).resolve().parents[1]
+LINT = [sys.executable, "-c", "from importlinter.cli import lint_imports_command as c; c()"]
+
+
+def _lint(cwd: Path, pythonpath: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [*LINT, "--config", str(REPO / "pyproject.toml"), "--no-cache"],
+        cwd=cwd,
+        env={"PYTHONPATH": str(pythonpath), "PATH": "/usr/bin:/bin"},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_every_layer_imports_only_the_layers_below_it(tmp_path):
+    r = _lint(tmp_path, REPO)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "1 kept, 0 broken" in r.stdout
+
+
+def test_an_import_from_a_lower_layer_to_a_higher_one_breaks_the_contract(tmp_path):
+    """The deliberate violation: the data model importing the command line."""
+    shutil.copytree(REPO / "mcmr", tmp_path / "mcmr", ignore=shutil.ignore_patterns("__pycache__"))
+    skel = tmp_path / "mcmr" / "core" / "skeleton.py"
+    skel.write_text(skel.read_text() + "\n\ndef _bad():\n    import mcmr.cli  # noqa\n")
+    r = _lint(tmp_path, tmp_path)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "0 kept, 1 broken" in r.stdout
+    assert "mcmr.core.skeleton -> mcmr.cli" in r.stdout
+
+
+def _cycles(graph) -> list[list[str]]:
+    """Strongly connected components of more than one module (Tarjan, iteratively)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    found = []
+    for root in sorted(graph.modules):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph.find_modules_directly_imported_by(root))))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on.add(root)
+        while work:
+            v, it = work[-1]
+            w = next(it, None)
+            if w is not None:
+                if w not in index:
+                    index[w] = low[w] = len(index)
+                    stack.append(w)
+                    on.add(w)
+                    work.append((w, iter(sorted(graph.find_modules_directly_imported_by(w)))))
+                elif w in on:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    found.append(sorted(comp))
+    return found
+
+
+def test_no_import_circle_anywhere():
+    assert _cycles(grimp.build_graph("mcmr")) == []
+
+
+def test_the_cycle_finder_finds_a_circle():
+    class G:
+        modules = {"a", "b", "c", "d"}
+        edges = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+
+        def find_modules_directly_imported_by(self, m):
+            return self.edges.get(m, set())
+
+    assert _cycles(G()) == [["a", "b", "c"]]
+
+
+def test_the_top_level_is_short_and_names_are_not_confusable():
+    flat = sorted(p.name for p in (REPO / "mcmr").glob("*.py"))
+    assert len(flat) <= 12, flat
+    folders = {p.name for p in (REPO / "mcmr").iterdir() if p.is_dir() and p.name[0] != "_"}
+    names = {Path(f).stem for f in flat} | folders
+    # no name is another plus a plural 's' (solve/solvers, scene/scenes)
+    assert not [n for n in names if n.endswith("s") and n[:-1] in names]
+    assert not [n for n in names if n.endswith("rs") and n[:-2] in names]
