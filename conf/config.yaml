@@ -40,6 +40,10 @@ target:
   bone_lengths: null
 
 hydra:
+  # The user's own configs (mcmr sequence add; mcmr.experiments.compose.register_resolvers);
+  # hydra.searchpath=[file://DIR,...] replaces it.
+  searchpath:
+    - file://${mcmr_user_conf:}
   run:
     dir: outputs/run/${now:%Y-%m-%d_%H-%M-%S}
   sweep:

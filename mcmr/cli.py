@@ -24,94 +24,17 @@ import logging
 import sys
 from pathlib import Path
 
-from mcmr.core.errors import ConfigError, McmrError
+from mcmr.core.errors import McmrError
 from mcmr.experiments.compose import compose_run_config, conf_dir, with_searchpath  # noqa: F401
 
 log = logging.getLogger("mcmr")
 
 
 def _run_hydra(args: list[str]) -> int:
-    import hydra
-    from hydra.core.hydra_config import HydraConfig
-    from omegaconf import DictConfig
+    """``mcmr run``: the Hydra application :mod:`mcmr.experiments.app`, as its own program."""
+    import subprocess
 
-    from mcmr.experiments.config import parse_run_config
-    from mcmr.experiments.jobs import run_job
-
-    failed: list[str] = []
-
-    @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")
-    def app(cfg: DictConfig) -> None:
-        hc = HydraConfig.get()
-        out = Path(hc.runtime.output_dir)
-        overrides = list(hc.overrides.task)
-        run, cfg_error = None, None
-        try:
-            run = parse_run_config(cfg)
-        except McmrError as e:
-            cfg_error = e
-        resume = bool(run.resume) if run else False
-        job = run_job(run, out, overrides, resume=resume, config_error=cfg_error)
-        if job.status == "failed":
-            log.error("job failed: %s", job.error)
-            print(f"mcmr run: error: {job.error}", file=sys.stderr)
-            failed.append(str(out))
-            return
-        if job.status == "skipped":
-            log.info("already complete, skipped: %s", out)
-            return
-        if job.status == "busy":  # another process is running this very job
-            print(f"mcmr run: error: {job.error}", file=sys.stderr)
-            failed.append(str(out))
-            return
-        m = job.metrics
-        log.info(
-            "%s on %s: %d frames, %.4f s/frame, bone error %.2e -> %s",
-            m["method"],
-            m["sequence"],
-            m["n_frames"],
-            m["t_total_per_frame"],
-            m["bone_err_max"],
-            out,
-        )
-
-    from mcmr.experiments.hydra_callbacks import SweepOutcome, SweepRefused
-    from mcmr.experiments.sweep import check_overrides
-
-    args = with_searchpath(args)  # the user's own configs (mcmr sequence add) on the search path
-    check_overrides(args)  # our own error for an unknown method, sequence, ... (no output made)
-    _check_output_dirs(args)
-    SweepOutcome.last = None
-    saved = sys.argv
-    sys.argv = ["mcmr run", *args]
-    try:
-        app()
-    except SweepRefused as e:  # the sweep folder is another process's: nothing was run
-        raise e.error from None
-    finally:
-        sys.argv = saved
-    sweep = SweepOutcome.last
-    if sweep is not None:
-        print(
-            "mcmr run: sweep finished: " + ", ".join(f"{v} {k}" for k, v in sweep.items()),
-            file=sys.stderr,
-        )
-        if sweep["failed"] or sweep["incomplete"]:
-            return 1
-    return 1 if failed else 0
-
-
-def _check_output_dirs(args: list[str]) -> None:
-    """An output directory (``hydra.run.dir``, ``hydra.sweep.dir``) below a file is our error,
-    before Hydra tries to create it."""
-    for a in args:
-        key, sep, value = a.lstrip("+~").partition("=")
-        if not sep or key not in ("hydra.run.dir", "hydra.sweep.dir") or "${" in value:
-            continue
-        p = Path(value)
-        for q in (p, *p.parents):
-            if q.exists() and not q.is_dir():
-                raise ConfigError(f"{key}={value}: {q} is a file, not a directory")
+    return subprocess.call([sys.executable, "-m", "mcmr.experiments.app", *args])
 
 
 def _data(args: list[str]) -> int:

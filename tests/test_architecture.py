@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import grimp
+import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 LINT = [sys.executable, "-c", "from importlinter.cli import lint_imports_command as c; c()"]
@@ -111,3 +112,32 @@ def test_the_top_level_is_short_and_names_are_not_confusable():
     # no name is another plus a plural 's' (solve/solvers, scene/scenes)
     assert not [n for n in names if n.endswith("s") and n[:-1] in names]
     assert not [n for n in names if n.endswith("rs") and n[:-2] in names]
+
+
+@pytest.mark.parametrize(
+    "params, task",
+    [
+        ({}, ["method=db_ws,mcmr", "target.scales=[1.5,1.0],[2.0,1.0]", "sequence=high_five"]),
+        ({"method": "db_ws,srp_ws", "mesh.n_neighbors": "8,12,16"}, ["method=mcmr", "+a=1,2"]),
+        ({"sequence": "a,b"}, ["x=range(1,4)", "y=choice(p,q)", "~z", "w=null"]),
+    ],
+)
+def test_sweeps_expand_as_hydras_basic_sweeper_expands_them(params, task):
+    """mcmr's expansion (public override parser only) against the basic sweeper's own."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from mcmr.experiments.sweep import _expand
+
+    conf = [f"{k}={v}" for k, v in params.items()] + task
+    theirs = BasicSweeper.split_arguments(OverridesParser.create().parse_overrides(conf), None)[0]
+    assert _expand(params, task) == theirs
+
+
+def test_no_hydra_internals_and_one_module_level_hydra_main():
+    sources = {p: p.read_text() for p in (REPO / "mcmr").rglob("*.py")}
+    assert not [p for p, s in sources.items() if "hydra._internal" in s]
+    mains = [p for p, s in sources.items() if "@hydra.main" in s]
+    assert mains == [REPO / "mcmr" / "experiments" / "app.py"]
+    assert "\n@hydra.main(" in sources[mains[0]]  # at module level
+    assert not [p for p, s in sources.items() if "sys.argv =" in s]

@@ -1,6 +1,7 @@
 """Reliability round three (issue 21): nothing outside its folder, nothing injected, names that
 are what they look like, a report of a sweep where nothing finished."""
 
+import contextlib
 import json
 
 import numpy as np
@@ -308,18 +309,36 @@ def test_mesh_deduplication_does_not_overflow_at_absurd_units(recwarn):
     assert {tuple(e) for e in got} == {tuple(e) for e in want}
 
 
+@contextlib.contextmanager
+def held_by_another_process(folder):
+    """``folder``'s lock held by a child process for the block; yields the child's pid."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, time; from mcmr.io.locks import folder_lock\n"
+        f"with folder_lock({str(folder)!r}, 'job'):\n    print('held', flush=True); time.sleep(60)"
+    )
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        yield holder.pid
+    finally:
+        holder.kill()
+        holder.wait()
+
+
 def test_a_job_another_process_runs_is_left_alone(tmp_path):
     """A job whose folder is locked is not run: its in-flight temporary file and its status
     stay as the other process left them (before the lock, the second job deleted the first's
     .part file and the first then deleted its own finished outputs)."""
     from mcmr.experiments.jobs import run_job
-    from mcmr.io.locks import folder_lock
 
     job = tmp_path / "0"
     job.mkdir()
     (job / "status.json").write_text(json.dumps({"status": "running", "overrides": []}))
     (job / "retargeted.npz.abc.part").write_bytes(b"in flight")
-    with folder_lock(job, "job"):
+    with held_by_another_process(job):
         out = run_job(None, job, [], config_error=ConfigError("must not run"))
     assert out.status == "busy" and "in use by job, pid" in out.error and str(job) in out.error
     assert (job / "retargeted.npz.abc.part").read_bytes() == b"in flight"
@@ -330,9 +349,9 @@ def test_a_job_another_process_runs_is_left_alone(tmp_path):
 
 def test_a_sweep_in_a_locked_folder_writes_nothing(tmp_path):
     from mcmr.experiments.sweep import run_sweep
-    from mcmr.io.locks import BusyError, folder_lock
+    from mcmr.io.locks import BusyError
 
-    with folder_lock(tmp_path, "sweep 'other'"), pytest.raises(BusyError, match="sweep 'other'"):
+    with held_by_another_process(tmp_path) as pid, pytest.raises(BusyError, match=f"pid {pid}"):
         run_sweep(["method=db_ws"], tmp_path)
     assert not (tmp_path / "multirun.yaml").exists() and not (tmp_path / "0").exists()
 
@@ -354,7 +373,8 @@ def test_two_sweeps_on_one_folder_run_each_job_once(data_dir, tmp_path):
     )
     try:
         t0 = time.monotonic()
-        while not (sweep / ".mcmr.lock.owner").exists():  # the first holds the sweep lock
+        lock = sweep / ".mcmr.lock"  # says its owner while it is held
+        while not (lock.is_file() and lock.stat().st_size):  # the first holds the sweep lock
             assert first.poll() is None and time.monotonic() - t0 < 120, "first sweep ended"
             time.sleep(0.05)
         second = mcmr(*args, env={"MCMR_DATA_DIR": str(data_dir)})
@@ -362,7 +382,7 @@ def test_two_sweeps_on_one_folder_run_each_job_once(data_dir, tmp_path):
     finally:
         err = first.communicate(timeout=600)[1]
     assert second.returncode == 1 and "Traceback" not in second.stderr
-    assert f"{sweep}: in use by sweep (mcmr run -m), pid {first.pid}" in second.stderr
+    assert f"{sweep}: in use by sweep (mcmr run -m), pid " in second.stderr
     assert "sweep finished" not in second.stderr  # it launched no job
     assert first.returncode == 0, err
     assert "sweep finished: 4 ok, 0 failed, 0 incomplete" in err
@@ -503,3 +523,86 @@ def test_lines_of_files_outside_the_data_directory_are_not_quoted(tmp_path):
             load_scene(run.sequence, run.skeleton, run.data_dir)
         assert f"{name}:1: expected 'HIERARCHY', got {shown}" in str(e.value)
         assert "secret" not in str(e.value)
+
+
+def test_the_holder_of_a_folder_may_lock_it_again(tmp_path):
+    """A job whose folder is its sweep's (hydra.sweep.subdir=.) and reproduce --out X --work X
+    ran before the lock; the process holding a folder must not refuse itself."""
+    from mcmr.io.locks import folder_lock, is_locked_elsewhere
+
+    with folder_lock(tmp_path, "sweep"), folder_lock(tmp_path / ".", "job"):
+        assert is_locked_elsewhere(tmp_path) is None  # this process holds it
+    with folder_lock(tmp_path, "again"):  # released once the outer block ends
+        pass
+
+
+def test_a_folder_that_cannot_be_written_is_a_failed_job_not_a_traceback(tmp_path):
+    from mcmr.experiments.jobs import run_job
+
+    job = tmp_path / "j"
+    (job / ".mcmr.lock").mkdir(parents=True)  # the lock file cannot be created
+    out = run_job(None, job, [], config_error=ConfigError("x"))
+    assert out.status == "failed" and "IsADirectoryError" in out.error
+
+
+def test_the_skeleton_beside_an_amc_is_not_quoted_through_a_link_out(data_dir, tmp_path):
+    import os
+    import shutil
+
+    from mcmr.core.errors import AsfAmcError
+    from mcmr.experiments.pipeline import load_scene
+
+    data = tmp_path / "data"
+    data.mkdir()
+    shutil.copy(data_dir / "cmu_asf_amc" / "20_11.amc", data / "20_11.amc")
+    (tmp_path / "secret.txt").write_text("root:x:0:0:secret line of another file\n")
+    os.symlink(tmp_path / "secret.txt", data / "20.asf")
+    run = compose_run_config(
+        f"data_dir={data}",
+        "sequence.characters=[{name: A, file: 20_11.amc},{name: B, file: 20_11.amc}]",
+    )
+    with pytest.raises(AsfAmcError) as e:
+        load_scene(run.sequence, run.skeleton, run.data_dir)
+    assert "20.asf:1:" in str(e.value) and "not shown" in str(e.value)
+    assert "secret" not in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("HIERARCHY\nROOT " + "N" * 5000 + "\n{\n", r":2: joint name longer than 100"),
+        ("HIERARCHY\nROOT Hips\n{\nOFFSET 0 0 " + "9" * 5000 + "\n", r":4: OFFSET of .*\.\.\.$"),
+    ],
+)
+def test_names_and_values_in_messages_are_bounded(text, message):
+    from mcmr.core.errors import BvhError
+    from mcmr.io.bvh import parse_bvh
+
+    with pytest.raises(BvhError, match=message) as e:
+        parse_bvh(text, "t.bvh")
+    assert len(str(e.value)) < 200
+
+
+def test_a_hostile_asf_hierarchy_is_refused_while_it_is_read(tmp_path):
+    """Hierarchy lines were kept and checked at the end of the file (33 MB: 20 s, 2.2 GB)."""
+    from mcmr.core.errors import AsfAmcError
+    from mcmr.io.asf import parse_asf
+
+    text = ":version 1.10\n:name x\n:hierarchy\n  begin\n" + "q z\n" * 5000 + "  end\n"
+    with pytest.raises(AsfAmcError, match=r":1005: the :hierarchy names more bones"):
+        parse_asf(text, "t.asf")
+    fields = ":bonedata\n  begin\n" + "".join(f"f{i} 1\n" for i in range(100)) + "  end\n"
+    with pytest.raises(AsfAmcError, match=r":35: more than 32 fields in a bone block"):
+        parse_asf(fields, "t.asf")
+
+
+def test_a_busy_run_dir_gets_nothing_written(tmp_path):
+    """A refused `mcmr run` into a folder another process holds leaves it as it was (Hydra
+    wrote its .hydra/ files there before the job's lock was tried)."""
+
+    job = tmp_path / "job"
+    with held_by_another_process(job) as pid:
+        r = mcmr("run", "method=db_ws", f"hydra.run.dir={job}")
+    assert r.returncode == 1 and f"{job}: in use by job, pid {pid}" in r.stderr
+    assert "Traceback" not in r.stderr
+    assert sorted(p.name for p in job.iterdir()) == [".mcmr.lock"]

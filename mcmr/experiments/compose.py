@@ -20,6 +20,25 @@ __all__ = [
 ]
 
 
+USER_CONF_RESOLVER = "mcmr_user_conf"
+
+
+def register_resolvers() -> None:
+    """``${mcmr_user_conf:}``: the user's config directory where it exists, else the primary
+    one (``conf/config.yaml`` puts it on Hydra's search path, so ``mcmr run`` finds the user's
+    own configs without an added override)."""
+    from omegaconf import OmegaConf
+
+    def user_conf() -> str:
+        user = user_conf_dir()
+        return str((user if user.is_dir() else conf_dir()).resolve())
+
+    OmegaConf.register_new_resolver(USER_CONF_RESOLVER, user_conf, replace=True)
+
+
+register_resolvers()
+
+
 def _searchpath_override(overrides: list[str]) -> str | None:
     return next((o for o in overrides if o.lstrip("+").startswith("hydra.searchpath=")), None)
 

@@ -68,11 +68,17 @@ def run_job(
     """
     out = Path(out_dir)
     overrides = list(overrides)
+    if resume and is_complete(out, overrides):  # read-only: also in a folder one cannot write
+        return JobOutcome("skipped", out)
     try:
         with folder_lock(out, "job"):
             return _run_locked(run, out, overrides, scene, resume, config_error)
     except BusyError as e:
         return JobOutcome("busy", out, error=str(e))
+    except OSError as e:  # the folder cannot be written: nothing can be recorded in it
+        error = f"{e.filename or out}: {e.strerror or e}"
+        log.error("job %s cannot run: %s", out, error)
+        return JobOutcome("failed", out, error=f"{type(e).__name__}: {error}")
 
 
 def _run_locked(

@@ -7,6 +7,7 @@ The job directories are laid out as ``mcmr run -m`` lays them out (``SWEEP_DIR/<
 
 from __future__ import annotations
 
+import itertools
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,16 +25,27 @@ log = logging.getLogger("mcmr")
 
 
 def _expand(params: dict, task: list[str]) -> list[list[str]]:
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    """Every job's overrides, as Hydra's basic sweeper orders them: one entry per key (a later
+    override of a key replaces an earlier one in its place), the cartesian product of the
+    sweeps, the first key varying slowest."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
 
     conf = [f"{k}={v}" for k, v in params.items()] + list(task)
     try:
         parsed = OverridesParser.create().parse_overrides(conf)
-        return BasicSweeper.split_arguments(parsed, None)[0]
+        per_key: dict[str, list[str]] = {}
+        for o in parsed:
+            key = o.get_key_element()
+            if not o.is_sweep_override():
+                per_key[key] = [f"{key}={o.get_value_element_as_str()}"]
+            elif o.is_discrete_sweep():
+                per_key[key] = [f"{key}={v}" for v in o.sweep_string_iterator()]
+            else:
+                raise ConfigError(f"sweep overrides {conf}: {o.input_line!r} is not a list sweep")
     except HydraException as e:
         raise ConfigError(f"sweep overrides {conf}: {e}") from None
+    return [list(job) for job in itertools.product(*per_key.values())]
 
 
 def check_overrides(overrides: list[str]) -> None:

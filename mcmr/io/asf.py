@@ -55,7 +55,7 @@ from scipy.spatial.transform import Rotation
 from mcmr.core.checks import is_positive
 from mcmr.core.errors import AsfAmcError, ConfigError
 from mcmr.core.limits import MAX_ABS_VALUE, Limits, check_load
-from mcmr.io.text import TextLines, open_text
+from mcmr.io.text import MAX_NAME_CHARS, TextLines, open_text
 
 DEFAULT_AMC_FPS: float = 120.0
 """Frame rate assumed for an AMC file (which stores none): CMU's capture rate."""
@@ -230,6 +230,11 @@ def _source(text: str | TextLines, path: str) -> _Lines:
     )
 
 
+_FRAME_NUMBER = re.compile(r"-?[0-9]{1,12}")
+MAX_BONE_FIELDS = 32
+"""Most distinct fields in one ASF bone block (the format has about ten)."""
+
+
 def _nums(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> np.ndarray:
     if len(toks) != n:
         raise lines.fail(line, f"{what} needs {n} numbers, got {len(toks)}")
@@ -240,7 +245,9 @@ def _nums(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> np.nd
     if not np.all(np.isfinite(v)):
         raise lines.fail(line, f"{what} has a non-finite value in {lines.show(toks)}")
     if len(v) and np.abs(v).max() > MAX_ABS_VALUE:  # bounded as BVH values are
-        raise lines.fail(line, f"{what} has a value beyond +-{MAX_ABS_VALUE:g} in {toks}")
+        raise lines.fail(
+            line, f"{what} has a value beyond +-{MAX_ABS_VALUE:g} in {lines.show(toks)}"
+        )
     return v
 
 
@@ -271,6 +278,7 @@ def parse_asf(
     root_axis_order, root_pos, root_orient = "XYZ", np.zeros(3), np.zeros(3)
     raw_bones: list[tuple[int, dict[str, tuple[int, list[str]]]]] = []
     hier: list[tuple[int, list[str]]] = []
+    named = 0
 
     while lines.peek() is not None:
         no, toks = lines.next("a section")
@@ -278,7 +286,9 @@ def parse_asf(
         if not key.startswith(":"):
             raise lines.fail(no, f"expected a ':section' keyword, got {lines.show(toks)}")
         if key in sections and key != ":documentation":
-            raise lines.fail(no, f"section {key} repeated (first at line {sections[key]})")
+            raise lines.fail(
+                no, f"section {lines.show(key)} repeated (first at line {sections[key]})"
+            )
         sections[key] = no
         if key in (":version", ":name"):
             if key == ":name":
@@ -287,7 +297,9 @@ def parse_asf(
             while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
                 uno, ut = lines.next("a unit")
                 if len(ut) != 2:
-                    raise lines.fail(uno, f"expected 'mass|length|angle VALUE', got {ut}")
+                    raise lines.fail(
+                        uno, f"expected 'mass|length|angle VALUE', got {lines.show(ut)}"
+                    )
                 if ut[0] == "angle":
                     if ut[1].lower() not in ("deg", "rad"):
                         raise lines.fail(
@@ -314,11 +326,13 @@ def parse_asf(
                     chans = [c.upper() for c in rt[1:]]
                     bad = [c for c in chans if c not in _ROOT_CH]
                     if bad or len(set(chans)) != len(chans):
-                        raise lines.fail(rno, f"bad root order {rt[1:]}")
+                        raise lines.fail(rno, f"bad root order {lines.show(rt[1:])}")
                     root_order = tuple(_ROOT_CH[c] for c in chans)
                 elif rt[0] == "axis":
                     if len(rt) != 2:
-                        raise lines.fail(rno, f"root axis needs one order, got {rt[1:]}")
+                        raise lines.fail(
+                            rno, f"root axis needs one order, got {lines.show(rt[1:])}"
+                        )
                     root_axis_order = _order(lines, rno, rt[1].upper(), "root axis")
                 elif rt[0] == "position":
                     root_pos = _nums(lines, rno, rt[1:], 3, "root position")
@@ -348,6 +362,8 @@ def parse_asf(
                         continue  # limits, possibly over several lines: not used
                     if ft[0] in fields:
                         raise lines.fail(fno, f"{lines.show(ft[0])} repeated in the bone block")
+                    if len(fields) >= MAX_BONE_FIELDS:
+                        raise lines.fail(fno, f"more than {MAX_BONE_FIELDS} fields in a bone block")
                     fields[ft[0]] = (fno, ft[1:])
                 raw_bones.append((bno, fields))
         elif key == ":hierarchy":
@@ -360,6 +376,11 @@ def parse_asf(
                     break
                 if ht[0].startswith(":"):
                     raise lines.fail(hno, ":hierarchy has no 'end'")
+                named += len(ht)
+                if named > 2 * limits.max_joints:  # each bone named as a child and a parent
+                    raise lines.fail(
+                        hno, "the :hierarchy names more bones than limits.max_joints allows"
+                    )
                 hier.append((hno, ht))
         else:
             raise lines.fail(no, f"unknown section {lines.show(key)}")
@@ -375,6 +396,10 @@ def parse_asf(
         if "name" not in fields or len(fields["name"][1]) != 1:
             raise lines.fail(bno, "bone block needs 'name NAME'")
         bname = fields["name"][1][0]
+        if len(bname) > MAX_NAME_CHARS:
+            raise lines.fail(
+                fields["name"][0], f"bone name longer than {MAX_NAME_CHARS} characters"
+            )
         if bname == "root" or bname in bones:
             raise lines.fail(fields["name"][0], f"duplicate bone name {bname!r}")
         for req in ("direction", "length"):
@@ -411,12 +436,12 @@ def parse_asf(
     for hno, ht in hier:
         par = ht[0]
         if par != "root" and par not in bones:
-            raise lines.fail(hno, f"hierarchy names undefined bone {par!r}")
+            raise lines.fail(hno, f"hierarchy names undefined bone {lines.show(par)}")
         if len(ht) < 2:
             raise lines.fail(hno, f"hierarchy line for {par!r} lists no children")
         for ch in ht[1:]:
             if ch not in bones:
-                raise lines.fail(hno, f"hierarchy names undefined bone {ch!r}")
+                raise lines.fail(hno, f"hierarchy names undefined bone {lines.show(ch)}")
             if ch in parent_of:
                 raise lines.fail(
                     hno,
@@ -503,7 +528,7 @@ def parse_amc(
     first = 1
     while lines.peek() is not None:
         no, toks = lines.next("a frame")
-        if len(toks) == 1 and toks[0].lstrip("-").isdigit():
+        if len(toks) == 1 and _FRAME_NUMBER.fullmatch(toks[0]):
             k = int(toks[0])
             close(no)
             if cur is None:
@@ -526,7 +551,7 @@ def parse_amc(
         if cur is None:
             raise lines.fail(no, f"expected a frame number, got {lines.show(toks)}")
         if bone not in col:
-            raise lines.fail(no, f"unknown bone {bone!r} (not in {skel.path})")
+            raise lines.fail(no, f"unknown bone {lines.show(bone)} (not in {skel.path})")
         if bone in cur:
             raise lines.fail(no, f"bone {bone!r} listed twice in frame {first + len(values) - 1}")
         dof = skel.dof(bone)
@@ -666,5 +691,11 @@ def read_asf_amc(
     """
     amc, limits = Path(amc_path), limits or Limits()
     with _open(amc, limits, quote) as src:  # a missing or oversized AMC is named first
-        skel = read_asf(find_asf(amc) if asf_path is None else asf_path, limits, quote)
+        if asf_path is None:
+            asf = find_asf(amc)
+            # quoted only where the AMC is, links followed (a link out of it is not echoed)
+            quote = quote and asf.resolve().is_relative_to(amc.resolve().parent)
+        else:
+            asf = Path(asf_path)
+        skel = read_asf(asf, limits, quote)
         return parse_amc(src, skel, str(amc), DEFAULT_AMC_FPS if fps is None else fps, limits)

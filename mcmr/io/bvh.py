@@ -15,7 +15,7 @@ from scipy.spatial.transform import Rotation
 
 from mcmr.core.errors import BvhError
 from mcmr.core.limits import MAX_ABS_VALUE, Limits, check_load
-from mcmr.io.text import TextLines, open_text
+from mcmr.io.text import MAX_NAME_CHARS, TextLines, open_text
 
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -95,7 +95,9 @@ def _floats(lines: _Lines, line: int, toks: list[str], n: int, what: str) -> lis
     if not all(np.isfinite(vals)):
         raise lines.fail(line, f"{what} has a non-finite value in {lines.show(toks)}")
     if max(abs(v) for v in vals) > MAX_ABS_VALUE:
-        raise lines.fail(line, f"{what} has a value beyond +-{MAX_ABS_VALUE:g} in {toks}")
+        raise lines.fail(
+            line, f"{what} has a value beyond +-{MAX_ABS_VALUE:g} in {lines.show(toks)}"
+        )
     return vals
 
 
@@ -128,6 +130,8 @@ def parse_bvh(
         """Register a joint and read its '{'; returns its parse frame [index, name, is_end,
         line, seen OFFSET]."""
         idx = len(names)
+        if len(name) > MAX_NAME_CHARS:
+            raise lines.fail(kind_line, f"joint name longer than {MAX_NAME_CHARS} characters")
         if idx >= limits.max_joints:
             raise lines.fail(kind_line, f"more than limits.max_joints = {limits.max_joints} joints")
         if is_end:
@@ -227,11 +231,11 @@ def parse_bvh(
     except ValueError:
         raise lines.fail(no, f"frame time {lines.show(toks[2])} is not a number") from None
     if not np.isfinite(frame_time) or frame_time <= 0:
-        raise lines.fail(no, f"frame time must be positive, got {toks[2]}")
+        raise lines.fail(no, f"frame time must be positive, got {lines.show(toks[2])}")
     if 1.0 / frame_time > limits.max_fps:
         raise lines.fail(
             no,
-            f"frame time {toks[2]} s is {1.0 / frame_time:g} frames/s, more than "
+            f"frame time {lines.show(toks[2])} s is {1.0 / frame_time:g} frames/s, more than "
             f"limits.max_fps = {limits.max_fps:g}",
         )
 

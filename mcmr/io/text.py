@@ -33,6 +33,8 @@ CHUNK_BYTES = 1 << 18
 """Bytes read (and characters split) at a time: the most a parser reads past a bad line."""
 MAX_LINE_CHARS = 1 << 22
 """Longest line, characters (4 Mi: a BVH frame row of 1000 joints x 6 channels is about 100 K)."""
+MAX_NAME_CHARS = 100
+"""Longest joint or bone name a file may give (names are quoted in messages)."""
 QUOTE_CHARS = 40
 """Most characters of a file's line an error message quotes."""
 _SNIFF = 4096
