@@ -23,7 +23,44 @@ from mcmr.energy.operators import (
     laplacian_operator,
     second_difference_operator,
 )
+from mcmr.energy.structure import TermStructure
 from mcmr.model.mesh import InteractionMeshes, laplacian_weights
+
+PLUGIN_TERMS: dict[str, type[Term]] = {}
+"""Energy terms a method switches on by name (``method.terms: {name: weight}``), each built as
+``cls(scene, weight)``; filled by :func:`register_term` in the modules of :mod:`mcmr.energy`."""
+
+
+def register_term(key: str):
+    """Class decorator: the term ``method.terms.<key>`` switches on (one file per term)."""
+
+    def add(cls: type[Term]) -> type[Term]:
+        if PLUGIN_TERMS.get(key, cls) is not cls:
+            raise ValueError(f"energy term {key!r} is registered twice")
+        PLUGIN_TERMS[key] = cls
+        return cls
+
+    return add
+
+
+def plugin_term(key: str) -> type[Term]:
+    """The term class registered as ``key``; every module of :mod:`mcmr.energy` is imported
+    first, so a term's own file is all that registers it. ConfigError for an unknown key."""
+    import importlib
+    import pkgutil
+
+    import mcmr.energy as package
+
+    if key not in PLUGIN_TERMS:
+        for info in pkgutil.iter_modules(package.__path__):
+            importlib.import_module(f"{package.__name__}.{info.name}")
+    if key not in PLUGIN_TERMS:
+        from mcmr.core.errors import ConfigError
+
+        raise ConfigError(
+            f"method.terms: no energy term {key!r}; registered: {sorted(PLUGIN_TERMS)}"
+        )
+    return PLUGIN_TERMS[key]
 
 
 @dataclass(frozen=True)
@@ -58,10 +95,12 @@ class StepContext:
 
 
 class Term:
-    """An energy term: fixed ``quad`` (operator, weights) and a per-step target."""
+    """An energy term: fixed ``quad`` (operator, weights) and a per-step target, and what its
+    operator couples (``structure``, checked when the term is added to a problem)."""
 
     name: str = "term"
     couples_characters: bool = False
+    structure: TermStructure = TermStructure()
     quad: QuadraticTerm
 
     def target(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
@@ -148,6 +187,7 @@ class AccelerationTerm(Term):
     """Second differences of every joint: absolute (target 0) or relative to the source's."""
 
     name = "acceleration"
+    structure = TermStructure(frame_offset=2)  # x[i-1] - 2 x[i] + x[i+1]
 
     def __init__(self, scene: Scene, w_acc: float, relative: bool, dt: float | None) -> None:
         n, m = scene.n_frames, scene.n_joints
@@ -188,6 +228,7 @@ class SlideTerm(Term):
     solver needs."""
 
     name = "slide"
+    structure = TermStructure(frame_offset=1)  # frame-to-frame motion of a foot
 
     def __init__(
         self, scene: Scene, joints: np.ndarray, planted: np.ndarray, w: float, floor: float

@@ -4,7 +4,7 @@ collisions; each part its own switch)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from mcmr.core.errors import ConfigError
 from mcmr.model.mesh import MESH_KINDS
@@ -62,6 +62,9 @@ class Method:
             instead by an exact-penalty merit function (energy plus multiplier-weighted bone
             and constraint violations), and taken where that falls (:mod:`mcmr.optimize.merit`;
             False: the paper's monotone backtracking alone).
+        terms: further energy terms by name and weight, each one file in :mod:`mcmr.energy`
+            registered with :func:`mcmr.energy.terms.register_term` (e.g.
+            ``+method.terms.velocity=0.5``: :mod:`mcmr.energy.velocity`); a weight of 0 is off.
     """
 
     name: str = "db_ws"
@@ -86,6 +89,7 @@ class Method:
     merit: bool = False
     anchor_weight: float = 0.0
     anchor_distance: tuple[float, float] = (0.3, 0.8)
+    terms: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.mesh not in (*MESH_KINDS, "none"):
@@ -121,6 +125,10 @@ class Method:
             v = getattr(self, key)
             if not (v >= 0 and v < float("inf")):
                 raise ConfigError(f"method.{key} must be a number >= 0, got {v!r}")
+        self.terms = dict(self.terms)
+        for key, v in self.terms.items():
+            if not (isinstance(v, int | float) and 0 <= v < float("inf")):
+                raise ConfigError(f"method.terms.{key} must be a weight >= 0, got {v!r}")
 
     @property
     def is_baseline(self) -> bool:

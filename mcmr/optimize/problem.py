@@ -20,6 +20,7 @@ from mcmr.energy.constraints import (
     LiftConstraint,
 )
 from mcmr.energy.operators import assemble
+from mcmr.energy.structure import check_structure
 from mcmr.energy.terms import (
     AccelerationTerm,
     AnchorTerm,
@@ -29,6 +30,7 @@ from mcmr.energy.terms import (
     SlideTerm,
     StepContext,
     Term,
+    plugin_term,
 )
 from mcmr.model.mesh import InteractionMeshes
 from mcmr.model.methods import Method
@@ -164,6 +166,11 @@ def build_problem(
         )
     if _collisions_on(method, extras, scene.n_characters):
         constraints.append(CollisionConstraint(scene, extras.radius, method.touch))
+    for key, weight in method.terms.items():  # plug-in terms, one file each (mcmr.energy)
+        if weight > 0:
+            terms.append(plugin_term(key)(scene, float(weight)))
+    for t in terms:  # what the linear solvers can take, refused here naming the term
+        check_structure(t.name, t.structure, t.quad.A, scene.n_joints)
     Q, _ = assemble([t.quad for t in terms])
     return Problem(
         scene, np.asarray(lengths, float), terms, constraints, Q, floor_height,
