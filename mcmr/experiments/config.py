@@ -278,14 +278,15 @@ MethodConfig = Method
 
 @dataclass
 class MetricsConfig:
-    """Thresholds of the quality metrics and capsule radii per bone class (metres)."""
+    """Thresholds of the quality metrics and capsule radii per bone class (metres); the
+    defaults are :class:`mcmr.metrics.quality.MetricsSpec`'s (stated there only)."""
 
-    interaction_threshold: float = 0.3
-    contact_threshold: float = 0.2
-    penetration_depth: float = 0.01
-    planted_speed: float = 0.2
-    planted_height: float = 0.1
-    approach_threshold: float = 0.25
+    interaction_threshold: float = MetricsSpec.interaction_threshold
+    contact_threshold: float = MetricsSpec.contact_threshold
+    penetration_depth: float = MetricsSpec.penetration_depth
+    planted_speed: float = MetricsSpec.planted_speed
+    planted_height: float = MetricsSpec.planted_height
+    approach_threshold: float = MetricsSpec.approach_threshold
     capsule_radius: dict[str, float] = field(default_factory=dict)
 
     def validate(self) -> None:

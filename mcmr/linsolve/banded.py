@@ -19,10 +19,9 @@ import scipy.sparse as sp
 
 from mcmr.core.errors import SolverError
 from mcmr.energy.operators import BoneLinearisation, FrameRows
+from mcmr.energy.structure import MAX_FRAME_OFFSET
 from mcmr.linsolve.base import RESIDUAL_TOL, KKTSolution
 from mcmr.linsolve.frames import frame_bases
-
-MAX_FRAME_OFFSET = 2
 
 
 class BandedSolver:

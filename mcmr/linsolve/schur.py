@@ -26,10 +26,10 @@ import scipy.sparse as sp
 
 from mcmr.core.errors import ConfigError, LinearSolveError, SolverError
 from mcmr.energy.operators import BoneLinearisation, FrameRows
+from mcmr.energy.structure import MAX_FRAME_OFFSET
 from mcmr.linsolve.base import KKTSolution
 from mcmr.linsolve.preconditioners import PRECONDITIONERS, RowSet
 
-MAX_FRAME_OFFSET = 2
 EXACT_RTOL = 1e-12
 """Relative residual of the Schur system at which a solve counts as exact."""
 MAX_CG_ITER = 2000

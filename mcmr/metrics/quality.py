@@ -17,7 +17,7 @@ from mcmr.body.geometry import segment_closest
 from mcmr.body.kinematics import set_bone_lengths
 from mcmr.core.conventions import FLOOR_HEIGHT, GROUND_AXES, UP_AXIS
 from mcmr.core.errors import ConfigError
-from mcmr.model.footplants import FootContactSpec, source_contacts
+from mcmr.model.footplants import FootContactSpec, moving_slowly_near_floor, source_contacts
 from mcmr.model.mesh import build_meshes, laplacian_weights
 from mcmr.model.stiffness import STIFFNESS_CLASSES
 
@@ -313,8 +313,9 @@ def ground_metrics(out: np.ndarray, src: np.ndarray, sk: Skeletons, spec: Metric
     g = list(GROUND_AXES)
     v_src = np.linalg.norm(np.diff(src[:, feet][..., g], axis=0), axis=-1) * fps
     v_out = np.linalg.norm(np.diff(out[:, feet][..., g], axis=0), axis=-1) * fps
-    h = src[1:, feet, UP_AXIS] - spec.floor_height
-    planted = (v_src < spec.planted_speed) & (h < spec.planted_height)
+    planted = moving_slowly_near_floor(
+        src, feet, fps, spec.floor_height, spec.planted_speed, spec.planted_height
+    )
     res["foot_planted_frames"] = int(planted.sum())
     res["foot_skate"] = _none_if_empty((v_out - v_src)[planted], np.mean)
     return res
@@ -357,10 +358,9 @@ def _planted(src: np.ndarray, feet: np.ndarray, spec: MetricsSpec, fps: float) -
     frame i to i+1 below ``planted_speed`` and height at i+1 below ``planted_height``."""
     if spec.foot_contact is not None:
         return source_contacts(src, feet, fps, spec.foot_contact)[1:]
-    g = list(GROUND_AXES)
-    v_src = np.linalg.norm(np.diff(src[:, feet][..., g], axis=0), axis=-1) * fps
-    h = src[1:, feet, UP_AXIS] - spec.floor_height
-    return (v_src < spec.planted_speed) & (h < spec.planted_height)
+    return moving_slowly_near_floor(
+        src, feet, fps, spec.floor_height, spec.planted_speed, spec.planted_height
+    )
 
 
 def _max_stance_slide(p: np.ndarray, planted: np.ndarray) -> float:

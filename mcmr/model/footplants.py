@@ -100,3 +100,16 @@ def source_contacts(
         v[1:-1] = np.minimum(step[:-1], step[1:])
         v[0], v[-1] = step[0], step[-1]
     return planted(h, v, spec, fps)
+
+
+def moving_slowly_near_floor(
+    positions: np.ndarray, joints: np.ndarray, fps: float, floor: float, speed: float, height: float
+) -> np.ndarray:
+    """(n-1, len(joints)) bool: the simple planted-foot test of the metrics, without
+    hysteresis: joint ``joints[k]`` is planted at frame i+1 when its horizontal speed from frame
+    i to i+1 is below ``speed`` (m/s) and its height at i+1 is below ``height`` (m) above the
+    ``floor``. (:func:`source_contacts` is the detection mcmr's method holds feet with.)"""
+    g = list(GROUND_AXES)
+    v = np.linalg.norm(np.diff(positions[:, joints][..., g], axis=0), axis=-1) * fps
+    h = positions[1:, joints, UP_AXIS] - floor
+    return (v < speed) & (h < height)

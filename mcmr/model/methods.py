@@ -4,6 +4,7 @@ collisions; each part its own switch)."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 from mcmr.core.errors import ConfigError
@@ -191,3 +192,13 @@ def method_stiffness(name: str) -> dict:
     _, choice = _method_node(name)
     path = conf_dir() / "stiffness" / f"{choice or 'paper'}.yaml"
     return dict(OmegaConf.to_container(OmegaConf.load(path))["weights"])
+
+
+@functools.cache
+def method_label(name: str) -> str:
+    """The label of ``method=<name>`` in tables, figures and pages (its file's ``label``; the
+    name itself for a method no file describes, e.g. one of an old sweep)."""
+    try:
+        return get_method(name).label
+    except ConfigError:
+        return name

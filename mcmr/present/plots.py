@@ -15,21 +15,24 @@ import pandas as pd  # noqa: E402
 
 from mcmr.core.errors import McmrError  # noqa: E402
 from mcmr.io.atomic import atomic_write  # noqa: E402
+from mcmr.model.methods import METHODS, method_label  # noqa: E402
 from mcmr.runs.jobdir import OUTPUT_NPZ, read_outputs  # noqa: E402
 
 log = logging.getLogger("mcmr")
 
 SCALED_COLOUR = "#2ca02c"  # the scaled character is green, as in the paper's Figure 4
 OTHER_COLOURS = ("#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
-METHOD_ORDER = ("srp_wos", "srp_ws", "db_wos", "db_ws", "scmr", "mcmr")
-METHOD_STYLE = {
-    "srp_wos": ("SRP-WOS", "#d62728", "o"),
-    "srp_ws": ("SRP-WS", "#ff7f0e", "s"),
-    "db_wos": ("DB-WOS", "#1f77b4", "^"),
-    "db_ws": ("DB-WS", "#2ca02c", "D"),
-    "scmr": ("SCMR", "#7f7f7f", "x"),
-    "mcmr": ("MCMR", "#17becf", "*"),
+METHOD_ORDER = METHODS  # the paper's four, SCMR, mcmr's (mcmr.model.methods)
+_LOOK = {  # colour and marker of each method in figures and pages (presentation only)
+    "srp_wos": ("#d62728", "o"),
+    "srp_ws": ("#ff7f0e", "s"),
+    "db_wos": ("#1f77b4", "^"),
+    "db_ws": ("#2ca02c", "D"),
+    "scmr": ("#7f7f7f", "x"),
+    "mcmr": ("#17becf", "*"),
 }
+METHOD_STYLE = {m: (method_label(m), *_LOOK[m]) for m in METHODS}
+"""(label, colour, marker) per method; labels are the method files' own."""
 FLOOR_COLOUR = "0.35"
 
 

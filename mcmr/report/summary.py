@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from mcmr.model.methods import MESH_METHODS
 from mcmr.report.paper import TABLE1
 
 
@@ -203,7 +204,7 @@ def best_quality(t1: pd.DataFrame) -> Claim:
         "sequence, partly if DB-WS has the most wins overall"
     )
     d = _ok(t1, scales="2,1")
-    d = d[d["method"].isin(["srp_wos", "srp_ws", "db_wos", "db_ws"])]
+    d = d[d["method"].isin(MESH_METHODS)]
     if d["method"].nunique() < 4:
         return _none(claim, paper, rule)
     wins: dict[str, int] = {}
@@ -266,7 +267,7 @@ def scmr_contact(t1: pd.DataFrame) -> Claim:
     return Claim(claim, paper, measured, verdict, rule)
 
 
-PAPER_METHODS = ("srp_wos", "srp_ws", "db_wos", "db_ws")
+PAPER_METHODS = MESH_METHODS
 
 
 def _fmt_cases(values: dict, fmt: str) -> str:

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from mcmr.io.atomic import atomic_write_text
+from mcmr.model.methods import MESH_METHODS, method_label
 from mcmr.report.paper import paper_row
 
 QUALITY = {
@@ -41,8 +42,6 @@ QUALITY = {
     "contact_gap_change": "hand-gap change at the contact (m)",
     "kkt_residual": "KKT residual (rel.)",
 }
-MESH_METHODS = ("srp_wos", "srp_ws", "db_wos", "db_ws")
-LABELS = {"srp_wos": "SRP-WOS", "srp_ws": "SRP-WS", "db_wos": "DB-WOS", "db_ws": "DB-WS"}
 KEYS = ["sequence", "scales", "n_frames"]
 
 
@@ -137,8 +136,10 @@ def table_1c(df: pd.DataFrame) -> pd.DataFrame:
     t = _by_method(df, "t_total_per_frame", MESH_METHODS)
     if t.empty:
         return t
-    t = t.rename(columns={m: f"{LABELS[m]} (s/frame)" for m in MESH_METHODS})
-    return _with_paper(t, _kinds(df), {f"total_{m}": f"paper {LABELS[m]}" for m in MESH_METHODS})
+    t = t.rename(columns={m: f"{method_label(m)} (s/frame)" for m in MESH_METHODS})
+    return _with_paper(
+        t, _kinds(df), {f"total_{m}": f"paper {method_label(m)}" for m in MESH_METHODS}
+    )
 
 
 def quality_table(df: pd.DataFrame) -> pd.DataFrame:
