@@ -141,3 +141,83 @@ def test_no_hydra_internals_and_one_module_level_hydra_main():
     assert mains == [REPO / "mcmr" / "experiments" / "app.py"]
     assert "\n@hydra.main(" in sources[mains[0]]  # at module level
     assert not [p for p, s in sources.items() if "sys.argv =" in s]
+
+
+# ---- every default stated once -------------------------------------------------------------
+
+IDENTITY = {"name", "label"}  # a method file's own name and label are not defaults
+
+
+def _restated(node: dict, base: dict, where: str) -> list[str]:
+    """Keys of ``node`` (a config file's, nested dicts followed) equal to ``base``'s value."""
+    out = []
+    for k, v in node.items():
+        if k == "defaults" or k not in base:
+            continue
+        if isinstance(v, dict) and isinstance(base[k], dict) and v:
+            out += _restated(v, base[k], f"{where}.{k}")
+        elif v == base[k]:
+            out.append(f"{where}.{k} = {v!r}")
+    return out
+
+
+def _plain(path: Path) -> dict:
+    from omegaconf import OmegaConf
+
+    node = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
+    return node or {}
+
+
+def test_no_config_file_restates_a_schema_default():
+    """The defaults live in the schema dataclasses (mcmr.experiments.config.RunConfig, which
+    conf/config.yaml extends, and the Method, SolverConfig, MetricsSpec, Limits it holds); a
+    file states a choice or a difference, never the default again."""
+    import dataclasses
+
+    from omegaconf import OmegaConf
+
+    from mcmr.experiments.config import RunConfig
+    from mcmr.model.methods import Method, _method_node
+
+    schema = OmegaConf.to_container(OmegaConf.structured(RunConfig))
+    conf = REPO / "conf"
+    found = _restated(_plain(conf / "config.yaml"), schema, "config.yaml")
+    for group in ("solver", "mesh", "metrics", "stiffness"):
+        for f in sorted((conf / group).glob("*.yaml")):
+            found += _restated(_plain(f), schema[group], f"{group}/{f.name}")
+    defaults = {f.name: f.default for f in dataclasses.fields(Method)}
+    for f in sorted((conf / "method").glob("*.yaml")):
+        node = _plain(f)
+        parents = [e for e in node.get("defaults", []) if isinstance(e, str) and e != "_self_"]
+        base = dict(defaults)
+        for p in parents:
+            base.update(_method_node(p)[0])
+        base = {k: list(v) if isinstance(v, tuple) else v for k, v in base.items()}
+        own = {k: v for k, v in node.items() if k not in IDENTITY}
+        found += _restated(own, base, f"method/{f.name}")
+    assert found == []
+
+
+def test_the_restated_check_finds_a_restated_default():
+    schema = {"solver": {"w_acc": 0.2, "tol": 1e-6}, "limits": {"max_frames": 100000}}
+    node = {"solver": {"w_acc": 0.2, "tol": 1e-5}, "limits": {"max_frames": 100000}}
+    assert _restated(node, schema, "f") == ["f.solver.w_acc = 0.2", "f.limits.max_frames = 100000"]
+
+
+def test_library_and_command_line_settings_agree():
+    """What the library uses without Hydra is what `mcmr run` composes."""
+    from mcmr.core.limits import Limits
+    from mcmr.experiments.compose import compose_run_config
+    from mcmr.experiments.config import MetricsConfig, StiffnessConfig
+    from mcmr.model.methods import METHODS, get_method
+    from mcmr.optimize import SolverConfig
+
+    run = compose_run_config()
+    assert run.solver == SolverConfig() and run.limits == Limits()
+    assert run.metrics == MetricsConfig() and run.stiffness == StiffnessConfig()
+    assert compose_run_config("solver=banded").solver == SolverConfig(
+        kind="banded", inexact_rtol=None
+    )
+    assert compose_run_config("solver=schur").solver == SolverConfig(kind="schur")
+    for m in METHODS:
+        assert compose_run_config(f"method={m}").method == get_method(m)

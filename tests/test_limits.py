@@ -122,11 +122,11 @@ def test_limits_at_the_config_gate(over, match):
         parse_run_config({"sequence": SEQ, **over})
 
 
-def test_config_yaml_limits_are_the_schema_defaults():
-    """The defaults are written twice (schema and conf/config.yaml, for discoverability):
-    they must agree."""
-    yaml = OmegaConf.load(REPO / "conf/config.yaml").limits
-    assert Limits(**OmegaConf.to_container(yaml)) == Limits()
+def test_the_command_lines_limits_are_the_schema_defaults():
+    """conf/config.yaml states no limit (tests/test_architecture.py: every default once)."""
+    from mcmr.experiments.compose import compose_run_config
+
+    assert compose_run_config().limits == Limits()
 
 
 def test_fit_window():

@@ -1,2 +1,3 @@
-# Interaction mesh parameters. Which kind (delaunay | knn) is the method's choice.
-n_neighbors: 12   # N of the distance-based mesh (paper: 12, 16 for complex interactions)
+# Interaction mesh parameters (schema mcmr.experiments.config.MeshConfig: n_neighbors 12, the
+# paper's N; 16 for complex interactions). Which kind (delaunay | knn) is the method's choice.
+{}

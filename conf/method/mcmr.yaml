@@ -4,24 +4,19 @@ defaults:
   - override /stiffness@_global_.stiffness: firm_limbs  # knees and elbows not loose
 
 name: mcmr
+# Each part is a Method field (mcmr.model.methods.Method, whose docstring says what it does);
+# the ones not stated keep its defaults (slide_weight 1000, contact_distance 0.13, ...).
 label: MCMR
-mesh: knn
-stiffness: true
 laplacian: scaled_previous  # paper | scaled | scaled_previous: edges inside a character grow with it
-cross_scale: one      # one | mean: factor of edges between characters (scaled only)
 contacts: true        # planted source feet held on the scaled floor, without sliding
 floor: true           # no joint below the floor (inequality)
 collisions: true      # no capsule of one character inside another's (inequality)
-slide_weight: 1000.0  # weight of the no-sliding term of planted feet
 interaction_contacts: true  # end effectors touching in the source keep their source offset
 interaction_weight: 100.0
-contact_distance: 0.13  # end effectors in contact: closer than this fraction of the span (0.27 m at 1.7 m tall)
 lift: true            # no character above its scaled source height over the floor (inequality)
-lift_margin: 0.01     # metres above the scaled source height allowed
 lift_height: 0.3      # ...on the frames where the lowest source joint is this close to the floor
 touch: true           # bones touching in the source may stay as close as there (no collision row)
 anchor_weight: 1.0    # an unscaled character away from the others stays its source (pull per joint)
-anchor_distance: [0.3, 0.8]  # metres to the nearest other character: no pull below, full pull above
 curvature_after: 20   # a final step not converged in 20 linearisations goes on with SQP steps
 merit: true           # steps backtracking would cut hard are judged by a merit function instead
 pin_weight: 0.1       # roots held closer to their (height-scaled) source paths than solver's 0.01

@@ -1,4 +1,4 @@
 name: scmr
 label: SCMR
-mesh: none          # delaunay | knn | none (no interaction mesh: single-character baseline)
+mesh: none  # delaunay | knn (default) | none: no interaction mesh (single-character baseline)
 stiffness: false

@@ -1,4 +1,4 @@
 name: srp_wos
 label: SRP-WOS
-mesh: delaunay          # delaunay | knn | none (no interaction mesh: single-character baseline)
+mesh: delaunay  # delaunay | knn (default) | none: no interaction mesh (single-character baseline)
 stiffness: false

@@ -1,4 +1,3 @@
 name: srp_ws
 label: SRP-WS
-mesh: delaunay          # delaunay | knn | none (no interaction mesh: single-character baseline)
-stiffness: true
+mesh: delaunay  # delaunay | knn (default) | none: no interaction mesh (single-character baseline)

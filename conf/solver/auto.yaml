@@ -3,8 +3,5 @@
 # 1e-5), the fastest on every method measured (docs/performance.md); the exact `banded` solver
 # takes over where schur cannot solve (an energy that does not pin every motion alone, or PCG
 # that does not converge), and the job's metrics name the solver used.
-defaults:
-  - schur
-  - _self_
-
-kind: auto
+# Every setting is the schema's (mcmr.optimize.settings.SolverConfig: kind auto).
+{}

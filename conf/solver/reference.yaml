@@ -1,7 +1,4 @@
 # The straightforward solver: full KKT system, SuperLU, refactorised at every linearisation.
-# Every other setting is the banded solver's (the same problem, solved another way).
-defaults:
-  - banded
-  - _self_
-
+# Every setting not stated here is the schema's (mcmr.optimize.settings.SolverConfig).
 kind: reference
+inexact_rtol: null   # direct: every solve exact

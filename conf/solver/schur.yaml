@@ -1,10 +1,5 @@
 # The energy factorised once per run; each linearisation solves only the constraints (Schur
-# complement, preconditioned conjugate gradients; mcmr/linsolve/schur.py). Every other setting
-# is the banded solver's (the same problem, solved another way).
-defaults:
-  - banded
-  - _self_
-
+# complement, preconditioned conjugate gradients; mcmr/linsolve/schur.py), intermediate morph
+# steps to solver.inexact_rtol, two-frame-window preconditioner (solver.preconditioner). Every
+# setting not stated here is the schema's (mcmr.optimize.settings.SolverConfig).
 kind: schur
-inexact_rtol: 1.0e-5      # intermediate steps to 1e-5; the final step follows the bone error
-preconditioner: pairs     # pairs (overlapping two-frame windows, exact blocks) | frame

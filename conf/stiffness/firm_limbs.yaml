@@ -3,7 +3,5 @@
 # needs to fold, and a loose knee is where a giant crouches to meet a partner held on the floor
 # (high_five 2.0x: 8% of knee samples flexed > 30 deg more than the source with 0.1, 0% with
 # 3; handshake 2.0x: 26% with 1, 0% with 3; docs/method.md).
-weights:
-  stiff: 10.0
-  normal: 1.0
+weights:   # stiff and normal as the paper's (mcmr.model.stiffness.PAPER_WEIGHTS)
   loose: 3.0

@@ -1,6 +1,4 @@
-# Weights of the stiffness classes (paper: stiff 10, normal 1, loose 0.1). A value may be a
-# number or a per-axis list [x, y, z]. Used by the methods with stiffness (srp_ws, db_ws).
-weights:
-  stiff: 10.0
-  normal: 1.0
-  loose: 0.1
+# Weights of the stiffness classes, the paper's: stiff 10, normal 1, loose 0.1 (the schema's,
+# mcmr.model.stiffness.PAPER_WEIGHTS). A value may be a number or a per-axis list [x, y, z].
+# Used by the methods with stiffness (srp_ws, db_ws).
+{}

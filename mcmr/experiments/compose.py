@@ -36,7 +36,22 @@ def register_resolvers() -> None:
     OmegaConf.register_new_resolver(USER_CONF_RESOLVER, user_conf, replace=True)
 
 
+SCHEMA = "mcmr_schema"
+
+
+def register_schema() -> None:
+    """:class:`mcmr.experiments.config.RunConfig` as the schema ``conf/config.yaml`` extends
+    (Hydra's structured-config schema): every default is the dataclasses' own, the yaml files
+    state only choices and what differs, and every key can still be overridden."""
+    from hydra.core.config_store import ConfigStore
+
+    from mcmr.experiments.config import RunConfig
+
+    ConfigStore.instance().store(name=SCHEMA, node=RunConfig)
+
+
 register_resolvers()
+register_schema()
 
 
 def _searchpath_override(overrides: list[str]) -> str | None:

@@ -23,7 +23,7 @@ from mcmr.core.threads import DEFAULT_BLAS_THREADS
 from mcmr.metrics.quality import MetricsSpec
 from mcmr.model.footplants import FootContactSpec
 from mcmr.model.methods import Method
-from mcmr.model.stiffness import STIFFNESS_CLASSES
+from mcmr.model.stiffness import PAPER_WEIGHTS, STIFFNESS_CLASSES
 from mcmr.optimize.settings import SolverConfig
 
 SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
@@ -267,9 +267,7 @@ class MeshConfig:
 
 @dataclass
 class StiffnessConfig:
-    weights: dict[str, Any] = field(
-        default_factory=lambda: {"stiff": 10.0, "normal": 1.0, "loose": 0.1}
-    )
+    weights: dict[str, Any] = field(default_factory=lambda: dict(PAPER_WEIGHTS))
 
 
 MethodConfig = Method

@@ -190,8 +190,11 @@ def method_stiffness(name: str) -> dict:
     from mcmr.core.paths import conf_dir
 
     _, choice = _method_node(name)
+    from mcmr.model.stiffness import PAPER_WEIGHTS
+
     path = conf_dir() / "stiffness" / f"{choice or 'paper'}.yaml"
-    return dict(OmegaConf.to_container(OmegaConf.load(path))["weights"])
+    node = OmegaConf.to_container(OmegaConf.load(path)) or {}
+    return {**PAPER_WEIGHTS, **(node.get("weights") or {})}  # over the schema's default
 
 
 @functools.cache

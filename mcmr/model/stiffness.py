@@ -22,6 +22,11 @@ def _axis_weights(value: float | Sequence[float], key: str) -> np.ndarray:
     return w
 
 
+PAPER_WEIGHTS = {"stiff": 10.0, "normal": 1.0, "loose": 0.1}
+"""The paper's stiffness class weights: the default of every run (``conf/stiffness/paper.yaml``
+states nothing else)."""
+
+
 def stiffness_weights(
     joint_names: Sequence[str],
     classes: Mapping[str, str],
