@@ -221,3 +221,42 @@ def test_library_and_command_line_settings_agree():
     assert compose_run_config("solver=schur").solver == SolverConfig(kind="schur")
     for m in METHODS:
         assert compose_run_config(f"method={m}").method == get_method(m)
+
+
+# ---- plug-in points ------------------------------------------------------------------------
+
+
+def test_a_new_capture_format_is_one_reader(data_dir, tmp_path):
+    """A reader registered for a suffix is all a format needs: a scene read through it is the
+    scene the BVH reader gives (here the same files under another suffix)."""
+    import dataclasses
+    import shutil
+
+    import numpy as np
+
+    from mcmr.core.errors import ConfigError
+    from mcmr.experiments.compose import compose_run_config
+    from mcmr.experiments.pipeline import load_scene
+    from mcmr.io.bvh import read_bvh
+    from mcmr.io.readers import READERS, register_reader
+
+    run = compose_run_config(f"data_dir={data_dir}", "sequence.stop=20")
+    chars = []
+    for c in run.sequence.characters:  # the same files under another suffix
+        mine = tmp_path / Path(c.file).with_suffix(".mine").name
+        shutil.copy(Path(data_dir) / c.file, mine)
+        chars.append(dataclasses.replace(c, file=str(mine.resolve())))
+    mine = dataclasses.replace(run, sequence=dataclasses.replace(run.sequence, characters=chars))
+    with pytest.raises(
+        ConfigError, match=r"unknown motion file type '\.mine' \(readers: \.amc, \.bvh"
+    ):
+        load_scene(mine.sequence, mine.skeleton, mine.data_dir)
+
+    register_reader(".mine")(lambda path, limits, quote, fps: read_bvh(path, limits, quote))
+    try:
+        got = load_scene(mine.sequence, mine.skeleton, mine.data_dir)
+    finally:
+        del READERS[".mine"]
+    want = load_scene(run.sequence, run.skeleton, run.data_dir)
+    np.testing.assert_array_equal(got.positions, want.positions)
+    assert got.joint_names == want.joint_names

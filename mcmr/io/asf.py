@@ -55,6 +55,7 @@ from scipy.spatial.transform import Rotation
 from mcmr.core.checks import is_positive
 from mcmr.core.errors import AsfAmcError, ConfigError
 from mcmr.core.limits import MAX_ABS_VALUE, Limits, check_load
+from mcmr.io.readers import register_reader
 from mcmr.io.text import MAX_NAME_CHARS, TextLines, open_text
 
 DEFAULT_AMC_FPS: float = 120.0
@@ -673,6 +674,15 @@ def read_asf(path: str | Path, limits: Limits | None = None, quote: bool = True)
     p, limits = Path(path), limits or Limits()
     with _open(p, limits, quote) as src:
         return parse_asf(src, str(p), limits)
+
+
+@register_reader(".amc")
+def read_amc_motion(
+    path: Path, limits: Limits, quote: bool, source_fps: float | None
+) -> AsfAmcData:
+    """The AMC reader (:mod:`mcmr.io.readers`): :func:`read_asf_amc` with the skeleton found
+    beside it, at ``source_fps`` (AMC files store no rate; default :data:`DEFAULT_AMC_FPS`)."""
+    return read_asf_amc(path, fps=source_fps, limits=limits, quote=quote)
 
 
 def read_asf_amc(

@@ -7,14 +7,16 @@ End sites become joints named ``<parent>_End`` (``_End2``... when a joint has se
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mcmr.core.errors import BvhError
+from mcmr.core.errors import BvhError, ConfigError
 from mcmr.core.limits import MAX_ABS_VALUE, Limits, check_load
+from mcmr.io.readers import register_reader
 from mcmr.io.text import MAX_NAME_CHARS, TextLines, open_text
 
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
@@ -61,6 +63,10 @@ class BvhData:
     @property
     def n_frames(self) -> int:
         return int(self.frames.shape[0])
+
+    def local_transforms(self, start: int, stop: int, unit: float) -> tuple[Rotation, np.ndarray]:
+        """:func:`local_transforms` of frames [start, stop) (the reader protocol's)."""
+        return local_transforms(dataclasses.replace(self, frames=self.frames[start:stop]), unit)
 
 
 class _Lines:
@@ -281,6 +287,16 @@ def parse_bvh(
         frame_time=frame_time,
         frames=frames,
     )
+
+
+@register_reader(".bvh")
+def read_bvh_motion(path: Path, limits: Limits, quote: bool, source_fps: float | None) -> BvhData:
+    """The BVH reader (:mod:`mcmr.io.readers`): :func:`read_bvh`, refusing a file whose offsets
+    are all zero (it has no skeleton). ``source_fps`` is applied by the caller."""
+    data = read_bvh(path, limits, quote)
+    if not np.abs(data.offsets).any():
+        raise ConfigError(f"{path}: every joint's OFFSET is zero: the file has no skeleton")
+    return data
 
 
 def read_bvh(path: str | Path, limits: Limits | None = None, quote: bool = True) -> BvhData:

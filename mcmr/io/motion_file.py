@@ -22,8 +22,8 @@ from mcmr.core.conventions import HANDEDNESS, MIRROR_X, to_canonical
 from mcmr.core.errors import ConfigError
 from mcmr.core.limits import Limits, check_load
 from mcmr.core.motion import Motion
-from mcmr.io.asf import AsfAmcData, read_asf_amc
-from mcmr.io.bvh import BvhData, local_transforms, read_bvh
+from mcmr.io import readers
+from mcmr.io.bvh import read_bvh
 
 
 @dataclass(frozen=True)
@@ -68,8 +68,9 @@ class LoadOptions:
     quote_lines: bool = True
 
 
-MotionData = BvhData | AsfAmcData
-"""What a reader returns: a joint tree and its per-frame local transforms."""
+MotionData = readers.MotionData
+"""What a reader returns: a joint tree and its per-frame local transforms
+(:mod:`mcmr.io.readers`; :class:`~mcmr.io.bvh.BvhData`, :class:`~mcmr.io.asf.AsfAmcData`)."""
 
 
 def motion_from_bvh(data: MotionData, options: LoadOptions, selection: JointSelection) -> Motion:
@@ -205,11 +206,7 @@ def _fk(
             f"frames{' (after dropping the T-pose row)' if first else ''}"
         )
     lo, hi = first + options.start, first + stop
-    if isinstance(data, BvhData):
-        sub = dataclasses.replace(data, frames=data.frames[lo:hi])
-        rot, trans = local_transforms(sub, options.unit)
-    else:
-        rot, trans = data.local_transforms(lo, hi, options.unit)
+    rot, trans = data.local_transforms(lo, hi, options.unit)
     fps = data.fps
     if options.source_fps is not None:
         if not is_positive(options.source_fps):
@@ -267,23 +264,12 @@ def _fk(
 
 
 def read_motion_data(path: str | Path, options: LoadOptions | None = None) -> MotionData:
-    """Parse a ``.bvh`` or ``.amc`` file (the ASF skeleton found by
-    :func:`mcmr.io.asf.find_asf`); anything else is a :class:`ConfigError`."""
+    """Parse a motion file with the reader registered for its suffix (:mod:`mcmr.io.readers`:
+    ``.bvh``; ``.amc`` with the ASF skeleton :func:`mcmr.io.asf.find_asf` finds); an unknown
+    type is a :class:`ConfigError`."""
     p = Path(path)
-    suffix = p.suffix.lower()
-    limits = options.limits if options is not None else Limits()
-    quote = options.quote_lines if options is not None else True
-    if suffix == ".bvh":
-        data = read_bvh(p, limits, quote)
-        if not np.abs(data.offsets).any():
-            raise ConfigError(f"{p}: every joint's OFFSET is zero: the file has no skeleton")
-        return data
-    if suffix == ".amc":
-        fps = options.source_fps if options is not None else None
-        return read_asf_amc(p, fps=fps, limits=limits, quote=quote)
-    raise ConfigError(
-        f"{p}: unknown motion file type {p.suffix!r} (expected .bvh, or .amc with its .asf)"
-    )
+    options = options or LoadOptions()
+    return readers.reader_for(p)(p, options.limits, options.quote_lines, options.source_fps)
 
 
 def load_motion(
