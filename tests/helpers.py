@@ -75,3 +75,13 @@ def mcmr(*args: str, env: dict | None = None, cwd=None, timeout: float = 600):
         cwd=cwd,
         timeout=timeout,
     )
+
+
+def without_maps(run):
+    """``run`` with its skeleton's stiffness and capsule-class maps emptied: what a skeleton
+    config without them gives (a typed schema field cannot be deleted with ``~`` on the command
+    line, and ``key={}`` merges)."""
+    import dataclasses
+
+    skel = dataclasses.replace(run.skeleton, stiffness={}, bone_class={})
+    return dataclasses.replace(run, skeleton=skel)

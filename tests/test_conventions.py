@@ -6,7 +6,7 @@ import re
 
 import numpy as np
 import pytest
-from helpers import mcmr
+from helpers import mcmr, without_maps
 from scipy.spatial.transform import Rotation
 
 from mcmr.core.conventions import CMU_UNIT_M, to_canonical
@@ -14,7 +14,7 @@ from mcmr.experiments.compose import compose_run_config
 from mcmr.experiments.pipeline import load_scene, solve
 
 EMPTY = [
-    "~skeleton.stiffness", "~skeleton.bone_class", "skeleton.spine=[]", "skeleton.feet=[]",
+    "skeleton.spine=[]", "skeleton.feet=[]",
     "skeleton.end_effectors=[]", "skeleton.knees=[]", "skeleton.elbows=[]",
     "skeleton.foot_contact.joints=[]",
 ]  # fmt: skip
@@ -69,11 +69,11 @@ def pair(data_dir, tmp_path_factory):
 def _runs(data_dir, pair, *extra):
     orig = compose_run_config(f"data_dir={data_dir}", *extra)
     drop = "[" + ",".join(_new(f) for f in FINGERS) + "]"
-    lab = compose_run_config(
+    lab = without_maps(compose_run_config(
         f"data_dir={pair / 'data'}", f"hydra.searchpath=[file://{pair / 'conf'}]",
         "sequence=lab_pair", *EMPTY, f"skeleton.drop={drop}",
         f"skeleton.end_sites=[{_new('Head')}]", *extra,
-    )  # fmt: skip
+    ))  # fmt: skip
     return orig, lab
 
 

@@ -3,6 +3,7 @@ and a run with every body-part map left empty gives the explicit config's result
 
 import numpy as np
 import pytest
+from helpers import without_maps
 
 from mcmr.body.topology import infer_parts
 from mcmr.core.errors import ConfigError
@@ -10,7 +11,7 @@ from mcmr.experiments.compose import compose_run_config
 from mcmr.experiments.pipeline import complete_skeleton, load_scene, solve
 
 EMPTY = [
-    "~skeleton.stiffness", "~skeleton.bone_class", "skeleton.spine=[]", "skeleton.feet=[]",
+    "skeleton.spine=[]", "skeleton.feet=[]",
     "skeleton.end_effectors=[]", "skeleton.knees=[]", "skeleton.elbows=[]",
     "skeleton.foot_contact.joints=[]",
 ]  # fmt: skip
@@ -20,7 +21,8 @@ EMPTY = [
 def test_inferred_parts_equal_the_cmu_mb_config(data_dir, seq):
     run = compose_run_config(f"data_dir={data_dir}", f"sequence={seq}")
     scene = load_scene(run.sequence, run.skeleton, run.data_dir)
-    empty = compose_run_config(f"data_dir={data_dir}", f"sequence={seq}", *EMPTY).skeleton
+    empty = without_maps(compose_run_config(f"data_dir={data_dir}", f"sequence={seq}", *EMPTY))
+    empty = empty.skeleton
     assert not empty.stiffness and not empty.bone_class and not empty.foot_contact.joints
     got, want = complete_skeleton(empty, scene), run.skeleton
     assert got.stiffness == dict(want.stiffness)
@@ -36,7 +38,7 @@ def test_a_run_without_body_part_maps_equals_the_explicit_one(data_dir):
     base = [f"data_dir={data_dir}", "method=mcmr", "target.scales=[2.0,1.0]",
             "sequence.stop=60", "solver.morph_steps=4"]  # fmt: skip
     explicit = compose_run_config(*base)
-    inferred = compose_run_config(*base, *EMPTY)
+    inferred = without_maps(compose_run_config(*base, *EMPTY))
     assert not inferred.skeleton.stiffness and not inferred.skeleton.knees
     scene = load_scene(explicit.sequence, explicit.skeleton, explicit.data_dir)
     a, _ = solve(explicit, scene)
