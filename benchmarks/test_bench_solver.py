@@ -191,7 +191,7 @@ def test_bench_banded_cholesky_floor(benchmark, conf_dir, data_dir, real_scenes,
     problem = build_problem(scene, meshes, lengths, S, method, run.solver, 0.0)
     solver = BandedSolver()
     solver.prepare(problem.Q, scene.n_frames, scene.n_joints)
-    _, _, _, ab = solver.reduce(linearise_bones(scene.positions, scene.bones, lengths))
+    ab = solver.reduce(linearise_bones(scene.positions, scene.bones, lengths)).ab
     if precision == "float32":
         ab32 = ab.astype(np.float32)
         out = benchmark(lapack.spbtrf, ab32, lower=0)

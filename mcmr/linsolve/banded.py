@@ -13,6 +13,8 @@ bandwidth 3k - 1). Cost per solve O(n k^3), memory O(n k^2); no fill beyond the 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
@@ -24,8 +26,19 @@ from mcmr.linsolve.base import RESIDUAL_TOL, KKTSolution
 from mcmr.linsolve.frames import frame_bases
 
 
+class Reduced(NamedTuple):
+    """One linearisation with each frame's constraints eliminated (:meth:`BandedSolver.reduce`):
+    the frame bases Y, R, N and the reduced Hessian's band ``ab``."""
+
+    Y: np.ndarray
+    R: np.ndarray
+    N: np.ndarray
+    ab: np.ndarray
+
+
 class BandedSolver:
     name = "banded"
+    linear_iterations = 0  # direct
 
     def __init__(self) -> None:
         self.Q: sp.csr_matrix | None = None
@@ -82,7 +95,7 @@ class BandedSolver:
     ):
         """Eliminate each frame's constraints.
 
-        Returns (Y, N, R, ab): the bases of :meth:`bases`, and ``ab`` the reduced Hessian
+        Returns :class:`Reduced`: the bases of :meth:`bases`, and ``ab`` the reduced Hessian
         N^T (Q + C) N in LAPACK upper band storage (padded columns get a unit diagonal); C is
         the bones' curvature ``curv`` (:func:`curvature_apply`), within frames, or none.
         """
@@ -100,7 +113,7 @@ class BandedSolver:
         ab = self._band(blocks, k)
         if pad.any():
             ab[-1, pad.ravel()] = 1.0
-        return Y, N, R, ab
+        return Reduced(Y=Y, R=R, N=N, ab=ab)
 
     def solve(
         self,
@@ -114,7 +127,7 @@ class BandedSolver:
         curvature added to Q within each frame (an SQP step: :func:`bone_curvature`)."""
         del rtol  # exact
         n, s = self.n, self.s
-        Y, N, R, ab = self.reduce(lin, extra, curv)
+        Y, R, N, ab = self.reduce(lin, extra, curv)
 
         def W(v: np.ndarray) -> np.ndarray:
             out = self.Q @ v

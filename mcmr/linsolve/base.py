@@ -39,6 +39,12 @@ class KKTSolver(Protocol):
 
     name: str
 
+    @property
+    def linear_iterations(self) -> int:
+        """Iterations of an iterative solver (conjugate gradients) since :meth:`prepare`,
+        summed over its solves; 0 for a direct solver."""
+        ...
+
     def prepare(self, Q: sp.csc_matrix, n_frames: int, n_joints: int) -> None: ...
 
     def solve(

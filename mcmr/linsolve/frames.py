@@ -7,17 +7,29 @@ unknowns only, so one QR per frame, ``H_i^T = [Y_i N_i] [R_i; 0]``, gives a part
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from mcmr.core.errors import DependentRowsError, SolverError
 from mcmr.energy.operators import BoneLinearisation, FrameRows
 
 
-def frame_bases(lin: BoneLinearisation, extra: FrameRows | None = None):
+class FrameBases(NamedTuple):
+    """Per-frame QR bases of the constraint rows, H_i^T = [Y_i N_i] [R_i; 0] (shapes in
+    :func:`frame_bases`)."""
+
+    Y: np.ndarray
+    R: np.ndarray
+    N: np.ndarray
+    pad: np.ndarray
+
+
+def frame_bases(lin: BoneLinearisation, extra: FrameRows | None = None) -> FrameBases:
     """Per frame, a QR of the frame's constraint rows: bone rows, then its extra rows.
 
-    Returns (Y, R, N, pad): H_i^T = [Y_i N_i] [R_i; 0]. Frames with fewer extra rows than
-    the most are padded so that every frame has the same shapes: Y (n, s, B+E) and R
+    Returns :class:`FrameBases` (Y, R, N, pad): H_i^T = [Y_i N_i] [R_i; 0]. Frames with fewer
+    extra rows than the most are padded so that every frame has the same shapes: Y (n, s, B+E) and R
     (n, B+E, B+E) with zero columns and an identity past the frame's rows; N (n, s, k),
     k = s - B, with zero columns past k - E_i, which ``pad`` (n, k) marks.
     """
@@ -51,7 +63,7 @@ def frame_bases(lin: BoneLinearisation, extra: FrameRows | None = None):
             f"{row} of {B + int(counts[f])})"
         )
     pad = np.arange(k)[None, :] >= (k - counts)[:, None]
-    return Y, R, N, pad
+    return FrameBases(Y=Y, R=R, N=N, pad=pad)
 
 
 def row_space_bases(lin: BoneLinearisation, extra: FrameRows | None = None) -> np.ndarray:

@@ -18,6 +18,7 @@ from mcmr.linsolve.base import RESIDUAL_TOL, KKTSolution
 
 class ReferenceSolver:
     name = "reference"
+    linear_iterations = 0  # direct
 
     def __init__(self) -> None:
         self.Q: sp.csc_matrix | None = None

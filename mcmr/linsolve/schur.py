@@ -53,6 +53,10 @@ class SchurSolver:
         self.cg_iterations: list[int] = []
 
     # ---------------------------------------------------------------- once per run
+    @property
+    def linear_iterations(self) -> int:
+        return int(sum(self.cg_iterations))
+
     def prepare(self, Q: sp.csc_matrix, n_frames: int, n_joints: int) -> None:
         n, m = n_frames, n_joints
         s = 3 * m

@@ -23,6 +23,7 @@ from mcmr.energy.operators import linearise_bones, relative_bone_error
 from mcmr.energy.terms import StepContext
 from mcmr.linsolve import make_solver
 from mcmr.linsolve.banded import bone_curvature
+from mcmr.linsolve.base import KKTSolver
 from mcmr.linsolve.frames import independent_rows, row_space_bases
 from mcmr.optimize.merit import MAX_STEPS as MERIT_MAX_STEPS
 from mcmr.optimize.merit import merit_step
@@ -183,7 +184,8 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
     kkt = kkt_residual(problem, x, c, ctx)
     name = linear.name + ("+sqp" if sqp is not None else "")
     return Solution(
-        x, iters, err, kkt, viol, step_errors, rows, name, 1, _linear_iterations(linear),
+        x=x, iterations=iters, bone_err=err, kkt=kkt, violation=viol, step_errors=step_errors,
+        active_rows=rows, solver=name, linear_iterations=_linear_iterations(linear),
         feasible=_feasible(problem, x, ctx), diagnosis=diagnose(problem, x, ctx),
     )  # fmt: skip
 
@@ -245,12 +247,13 @@ def _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp=None) -> Solu
     step_errors[-1] = err
     name = linear.name + ("+sqp" if sqp is not None else "")
     return Solution(
-        x, iters, err, kkt, viol, step_errors, rows, name, 1, _linear_iterations(linear)
-    )
+        x=x, iterations=iters, bone_err=err, kkt=kkt, violation=viol, step_errors=step_errors,
+        active_rows=rows, solver=name, linear_iterations=_linear_iterations(linear),
+    )  # fmt: skip
 
 
-def _linear_iterations(linear) -> int:
-    return int(sum(getattr(linear, "cg_iterations", ())))
+def _linear_iterations(linear: KKTSolver) -> int:
+    return linear.linear_iterations
 
 
 def _feasible(problem: Problem, x: np.ndarray, ctx: StepContext) -> bool:

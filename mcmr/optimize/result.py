@@ -24,7 +24,7 @@ class RetargetResult:
     meshes: InteractionMeshes | None = None
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Solution:
     """One problem (a group of characters, or a window) solved by the outer iteration.
 
@@ -62,16 +62,16 @@ class Solution:
     def combine(parts: list[Solution], x: np.ndarray) -> Solution:
         """Several groups' solutions as one (worst error, most iterations)."""
         return Solution(
-            x,
-            max(p.iterations for p in parts),
-            max(p.bone_err for p in parts),
-            max(p.kkt for p in parts),
-            max(p.violation for p in parts),
-            np.max([p.step_errors for p in parts], axis=0),
-            sum(p.active_rows for p in parts),
-            "+".join(sorted({p.solver for p in parts})),  # e.g. 'banded+schur' after a fallback
-            sum(p.groups for p in parts),
-            sum(p.linear_iterations for p in parts),
-            all(p.feasible for p in parts),
-            "; ".join(p.diagnosis for p in parts if p.diagnosis),
+            x=x,
+            iterations=max(p.iterations for p in parts),
+            bone_err=max(p.bone_err for p in parts),
+            kkt=max(p.kkt for p in parts),
+            violation=max(p.violation for p in parts),
+            step_errors=np.max([p.step_errors for p in parts], axis=0),
+            active_rows=sum(p.active_rows for p in parts),
+            solver="+".join(sorted({p.solver for p in parts})),  # 'banded+schur' after a fallback
+            groups=sum(p.groups for p in parts),
+            linear_iterations=sum(p.linear_iterations for p in parts),
+            feasible=all(p.feasible for p in parts),
+            diagnosis="; ".join(p.diagnosis for p in parts if p.diagnosis),
         )
