@@ -392,6 +392,28 @@ def parse_asf(
     if root_order is None:
         raise lines.fail(sections[":root"], "root has no 'order' line")
 
+    bones = _bone_blocks(lines, raw_bones, degrees)
+    children, parent_of = _bone_tree(lines, hier, bones, sections[":hierarchy"])
+
+    return AsfSkeleton(
+        path=path,
+        name=name,
+        length_unit=length_unit,
+        mass_unit=mass_unit,
+        angle_degrees=degrees,
+        root_order=root_order,
+        root_position=root_pos,
+        root_axis=_axis_rotation(root_orient, root_axis_order, degrees),
+        bones=bones,
+        children=children,
+        parent={b: p for b, (p, _) in parent_of.items()},
+    )
+
+
+def _bone_blocks(
+    lines: _Lines, raw_bones: list[tuple[int, dict[str, tuple[int, list[str]]]]], degrees: bool
+) -> dict[str, _Bone]:
+    """The :bonedata blocks as bones: name, direction x length, axis, dof (checked)."""
     bones: dict[str, _Bone] = {}
     for bno, fields in raw_bones:
         if "name" not in fields or len(fields["name"][1]) != 1:
@@ -432,6 +454,14 @@ def parse_asf(
                 raise lines.fail(fno, f"bad dof list {lines.show(dft)} for bone {bname!r}")
         bones[bname] = _Bone(bname, bno, direction * length, direction, length, axis, dof)
 
+    return bones
+
+
+def _bone_tree(
+    lines: _Lines, hier: list[tuple[int, list[str]]], bones: dict[str, _Bone], hierarchy_line: int
+) -> tuple[dict[str, list[str]], dict[str, tuple[str, int]]]:
+    """The :hierarchy lines as children per bone and (parent, line) per bone; every bone must
+    reach the root, without a cycle."""
     children: dict[str, list[str]] = {"root": []}
     parent_of: dict[str, tuple[str, int]] = {}
     for hno, ht in hier:
@@ -463,26 +493,14 @@ def parse_asf(
                     parent_of[cur][1], f"cycle in :hierarchy: {' -> '.join([*cyc, cur])}"
                 )
             if cur not in parent_of:
-                raise lines.fail(sections[":hierarchy"], f"bone {cur!r} is not in the :hierarchy")
+                raise lines.fail(hierarchy_line, f"bone {cur!r} is not in the :hierarchy")
             state[cur] = 1
             walk.append(cur)
             cur = parent_of[cur][0]
         for w in walk:
             state[w] = 2
 
-    return AsfSkeleton(
-        path=path,
-        name=name,
-        length_unit=length_unit,
-        mass_unit=mass_unit,
-        angle_degrees=degrees,
-        root_order=root_order,
-        root_position=root_pos,
-        root_axis=_axis_rotation(root_orient, root_axis_order, degrees),
-        bones=bones,
-        children=children,
-        parent={b: p for b, (p, _) in parent_of.items()},
-    )
+    return children, parent_of
 
 
 def parse_amc(
@@ -567,8 +585,25 @@ def parse_amc(
         raise lines.fail(lines.last_line(), "no frames")
     close(lines.last_line())
 
-    # Joint tree: one joint per bone at the bone's start, end sites at the ends of leaf bones.
-    n = len(values)
+    names, parents, offsets, end_site, index, end_index = _amc_joints(skel, order)
+    off, quats, trans = _amc_transforms(skel, order, values, index, end_index, offsets, degrees)
+    return AsfAmcData(
+        path=path,
+        asf_path=skel.path,
+        names=tuple(names),
+        parents=np.asarray(parents, dtype=np.int64),
+        offsets=off,
+        is_end_site=np.asarray(end_site, dtype=bool),
+        quats=quats,
+        translations=trans,
+        fps=float(fps),
+    )
+
+
+def _amc_joints(skel: AsfSkeleton, order: list[str]):
+    """The joint tree of an AMC's motion: one joint per bone at the bone's start (``order``,
+    parents first), end sites at the ends of leaf bones. Returns names, parents, offsets,
+    end-site flags, and the joint index of each bone and of each leaf bone's end site."""
     names: list[str] = []
     parents: list[int] = []
     offsets: list[np.ndarray] = []
@@ -591,7 +626,13 @@ def parse_amc(
             parents.append(index[b])
             offsets.append(vec_of[b])
             end_site.append(True)
-    J = len(names)
+    return names, parents, offsets, end_site, index, end_index
+
+
+def _amc_transforms(skel, order, values, index, end_index, offsets, degrees):
+    """(J, 3) offsets, (n, J, 4) local quaternions and (n, J, 3) translations of every frame's
+    bone values (rotations about each bone's axis, translations and length changes)."""
+    n, J = len(values), len(offsets)
     off = np.asarray(offsets, dtype=np.float64).reshape(J, 3)
     quats = np.zeros((n, J, 4))
     quats[..., 3] = 1.0
@@ -624,17 +665,7 @@ def parse_amc(
         if np.any(extra):
             kids = [index[c] for c in skel.children.get(b, [])] or [end_index[b]]
             trans[:, kids] += extra[:, None, :]
-    return AsfAmcData(
-        path=path,
-        asf_path=skel.path,
-        names=tuple(names),
-        parents=np.asarray(parents, dtype=np.int64),
-        offsets=off,
-        is_end_site=np.asarray(end_site, dtype=bool),
-        quats=quats,
-        translations=trans,
-        fps=float(fps),
-    )
+    return off, quats, trans
 
 
 def find_asf(amc_path: str | Path) -> Path:

@@ -116,10 +116,44 @@ def parse_bvh(
 ) -> BvhData:
     """Parse BVH text (a string, or the lines of a file streamed by :func:`read_bvh`). Raises
     :class:`BvhError` naming the file and line on malformed input, at the first bad line, or on
-    more joints, frames or frames per second than ``limits`` allow (default :class:`Limits`)."""
+    more joints, frames or frames per second than ``limits`` allow (default :class:`Limits`).
+
+    In three steps: the hierarchy (:func:`_read_hierarchy`), the motion header
+    (:func:`_read_motion_header`), the frame rows (:func:`_read_frames`)."""
     limits = limits or Limits()
     src = TextLines.from_string(text, path, BvhError) if isinstance(text, str) else text
     lines = _Lines(src)
+    tree = _read_hierarchy(lines, limits)
+    n_frames, frame_time = _read_motion_header(lines, limits, len(tree.names))
+    channels = tree.channels
+    frames = _read_frames(lines, n_frames, sum(len(c) for c in channels))
+    starts = np.cumsum([0] + [len(c) for c in channels[:-1]]).astype(np.int64)
+    return BvhData(
+        path=path,
+        names=tuple(tree.names),
+        parents=np.asarray(tree.parents, dtype=np.int64),
+        offsets=np.asarray(tree.offsets, dtype=np.float64),
+        channels=tuple(channels),
+        channel_start=starts,
+        is_end_site=np.asarray(tree.end_site, dtype=bool),
+        frame_time=frame_time,
+        frames=frames,
+    )
+
+
+@dataclass
+class _Tree:
+    """The hierarchy as parsed: per joint in file order (end sites included)."""
+
+    names: list[str]
+    parents: list[int]
+    offsets: list[list[float]]
+    channels: list[tuple[str, ...]]
+    end_site: list[bool]
+
+
+def _read_hierarchy(lines: _Lines, limits: Limits) -> _Tree:
+    """``HIERARCHY`` and every ``ROOT`` tree (iteratively, at most :data:`MAX_DEPTH` deep)."""
     no, toks = lines.next("HIERARCHY")
     if toks != ["HIERARCHY"]:
         raise lines.fail(no, f"expected 'HIERARCHY', got {lines.show(toks)}")
@@ -211,8 +245,14 @@ def parse_bvh(
         no, toks = lines.next("ROOT")
         parse_tree(no, " ".join(toks[1:]))
 
+    return _Tree(names, parents, offsets, channels, end_site)
+
+
+def _read_motion_header(lines: _Lines, limits: Limits, n_joints: int) -> tuple[int, float]:
+    """``MOTION``, ``Frames: N`` and ``Frame Time: t``: (N, t), checked against ``limits``
+    before any row is read."""
     if lines.peek() is None:
-        raise BvhError(path, None, "missing MOTION section")
+        raise BvhError(lines.path, None, "missing MOTION section")
     no, toks = lines.next("MOTION")
     if toks != ["MOTION"]:
         raise lines.fail(no, f"expected 'MOTION', got {lines.show(toks)}")
@@ -227,7 +267,7 @@ def parse_bvh(
         raise lines.fail(no, f"negative frame count {n_frames}")
     if n_frames > limits.max_frames:
         raise lines.fail(no, f"{n_frames} frames exceed limits.max_frames = {limits.max_frames}")
-    if (msg := check_load(limits, n_frames, len(names))) is not None:
+    if (msg := check_load(limits, n_frames, n_joints)) is not None:
         raise lines.fail(no, msg)
     no, toks = lines.next("'Frame Time: t'")
     if len(toks) != 3 or toks[:2] != ["Frame", "Time:"]:
@@ -245,7 +285,12 @@ def parse_bvh(
             f"limits.max_fps = {limits.max_fps:g}",
         )
 
-    n_ch = sum(len(c) for c in channels)
+    return n_frames, frame_time
+
+
+def _read_frames(lines: _Lines, n_frames: int, n_ch: int) -> np.ndarray:
+    """The (n_frames, n_ch) frame rows, streamed into an array sized from the header."""
+    src = lines.src
     frames = np.empty((n_frames, n_ch))  # bounded above by check_load
     row_line = np.empty(n_frames, dtype=np.int64)
     k = 0
@@ -275,18 +320,7 @@ def parse_bvh(
         k = int(np.argwhere(big)[0, 0])
         raise lines.fail(int(row_line[k]), f"frame {k} has a value beyond +-{MAX_ABS_VALUE:g}")
 
-    starts = np.cumsum([0] + [len(c) for c in channels[:-1]]).astype(np.int64)
-    return BvhData(
-        path=path,
-        names=tuple(names),
-        parents=np.asarray(parents, dtype=np.int64),
-        offsets=np.asarray(offsets, dtype=np.float64),
-        channels=tuple(channels),
-        channel_start=starts,
-        is_end_site=np.asarray(end_site, dtype=bool),
-        frame_time=frame_time,
-        frames=frames,
-    )
+    return frames
 
 
 @register_reader(".bvh")
