@@ -25,7 +25,6 @@ import sys
 from pathlib import Path
 
 from mcmr.core.errors import McmrError
-from mcmr.experiments.compose import compose_run_config, conf_dir, with_searchpath  # noqa: F401
 
 log = logging.getLogger("mcmr")
 
@@ -63,6 +62,7 @@ def _data(args: list[str]) -> int:
 
 
 def _sequence(args: list[str]) -> int:
+    from mcmr.core.conventions import DEFAULT_HANDEDNESS, DEFAULT_UP_AXIS, HANDEDNESS, UP_AXES
     from mcmr.experiments.user_sequences import add_sequence
 
     p = argparse.ArgumentParser(prog="mcmr sequence", description="Your own sequences.")
@@ -72,8 +72,10 @@ def _sequence(args: list[str]) -> int:
     a.add_argument("files", nargs="+", help="one motion file per character (.bvh, .amc)")
     a.add_argument("--unit", type=float, default=1.0, help="metres per file unit (CMU: 0.056444)")
     a.add_argument("--fps", type=float, help="resample to this rate")
-    a.add_argument("--up-axis", choices=("y", "z"), default="y", help="the capture's up axis")
-    a.add_argument("--handedness", choices=("right", "left"), default="right")
+    a.add_argument(
+        "--up-axis", choices=UP_AXES, default=DEFAULT_UP_AXIS, help="the capture's up axis"
+    )
+    a.add_argument("--handedness", choices=HANDEDNESS, default=DEFAULT_HANDEDNESS)
     a.add_argument("--drop-first-frame", action="store_true", help="row 0 is a T-pose")
     a.add_argument("--contact", nargs=2, metavar="JOINT", help="contact joints, one per character")
     a.add_argument("--names", nargs="+", help="character names (default A, B, ...)")

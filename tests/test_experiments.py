@@ -7,8 +7,11 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from mcmr.core.errors import ConfigError
+from mcmr.experiments.compose import register_schema
 from mcmr.experiments.config import parse_run_config
 from mcmr.experiments.sweep import expand_jobs
+
+register_schema()  # RunConfig, which conf/config.yaml extends (mcmr's own compositions do this)
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 GROUPS = ("sequence", "skeleton", "mesh", "stiffness", "solver", "method", "metrics", "experiment")

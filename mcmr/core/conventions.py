@@ -53,10 +53,24 @@ MIN_DISTANCE_M: float = 1e-6
 POSITION_DTYPE = "float64"
 
 UP_AXES = ("y", "z")
-"""Up axes a capture may declare."""
+"""Up axes a capture may declare; the first, mcmr's own, is the default of every file."""
 
 HANDEDNESS = ("right", "left")
-"""Handedness a capture may declare; a left-handed one is mirrored in x at the boundary."""
+"""Handedness a capture may declare, the first the default; a left-handed one is mirrored in x
+at the boundary."""
+
+DEFAULT_UP_AXIS = UP_AXES[0]
+DEFAULT_HANDEDNESS = HANDEDNESS[0]
+
+
+def check_choice(value: object, choices: tuple[str, ...], key: str) -> None:
+    """ConfigError naming ``key`` unless ``value`` is one of ``choices`` (the one check of
+    up axes and handedness, wherever they are given)."""
+    if value not in choices:
+        from mcmr.core.errors import ConfigError
+
+        raise ConfigError(f"{key} must be one of {choices}, got {value!r}")
+
 
 MIRROR_X = ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 """The mirror that turns a left-handed frame into a right-handed one (x -> -x)."""
@@ -71,6 +85,5 @@ def to_canonical(up_axis: str):
         return np.eye(3)
     if up_axis == "z":
         return np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
-    from mcmr.core.errors import ConfigError
-
-    raise ConfigError(f"up_axis must be one of {UP_AXES}, got {up_axis!r}")
+    check_choice(up_axis, UP_AXES, "up_axis")
+    raise AssertionError("unreachable")

@@ -22,10 +22,11 @@ from omegaconf import DictConfig
 
 from mcmr.core.errors import ConfigError, McmrError
 from mcmr.core.paths import conf_dir
-from mcmr.experiments.compose import register_resolvers
+from mcmr.experiments.compose import register_resolvers, register_schema
 
 log = logging.getLogger("mcmr")
 register_resolvers()  # the user's config directory on the search path (conf/config.yaml)
+register_schema()  # RunConfig, which conf/config.yaml extends
 
 
 @hydra.main(config_path=str(conf_dir()), config_name="config", version_base="1.3")

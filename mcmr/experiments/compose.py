@@ -47,11 +47,16 @@ def register_schema() -> None:
 
     from mcmr.experiments.config import RunConfig
 
-    ConfigStore.instance().store(name=SCHEMA, node=RunConfig)
+    global _SCHEMA_STORED
+    if not _SCHEMA_STORED:  # once per process (imports the config schema: called on use)
+        ConfigStore.instance().store(name=SCHEMA, node=RunConfig)
+        _SCHEMA_STORED = True
+
+
+_SCHEMA_STORED = False
 
 
 register_resolvers()
-register_schema()
 
 
 def _searchpath_override(overrides: list[str]) -> str | None:
@@ -90,5 +95,6 @@ def compose_run_config(*overrides: str):
 
     from mcmr.experiments.config import parse_run_config
 
+    register_schema()
     with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
         return parse_run_config(compose("config", overrides=with_searchpath(overrides)))

@@ -16,7 +16,13 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from mcmr.core.checks import is_number, is_positive
-from mcmr.core.conventions import HANDEDNESS, UP_AXES
+from mcmr.core.conventions import (
+    DEFAULT_HANDEDNESS,
+    DEFAULT_UP_AXIS,
+    HANDEDNESS,
+    UP_AXES,
+    check_choice,
+)
 from mcmr.core.errors import ConfigError
 from mcmr.core.limits import Limits
 from mcmr.core.threads import DEFAULT_BLAS_THREADS
@@ -158,8 +164,8 @@ class SequenceConfig:
     kind: str = "simple"
     characters: list[CharacterFile] = field(default_factory=list)
     unit: float = 1.0
-    up_axis: str = "y"
-    handedness: str = "right"
+    up_axis: str = DEFAULT_UP_AXIS
+    handedness: str = DEFAULT_HANDEDNESS
     drop_first_frame: bool = False
     start: int = 0
     stop: int | None = None
@@ -194,13 +200,13 @@ class SequenceConfig:
         for key, v in [("sequence.up_axis", self.up_axis)] + [
             (f"sequence.characters[{c.name}].up_axis", c.up_axis) for c in self.characters
         ]:
-            if v is not None and v not in UP_AXES:
-                raise ConfigError(f"{key} must be one of {UP_AXES}, got {v!r}")
+            if v is not None:
+                check_choice(v, UP_AXES, key)
         for key, v in [("sequence.handedness", self.handedness)] + [
             (f"sequence.characters[{c.name}].handedness", c.handedness) for c in self.characters
         ]:
-            if v is not None and v not in HANDEDNESS:
-                raise ConfigError(f"{key} must be one of {HANDEDNESS}, got {v!r}")
+            if v is not None:
+                check_choice(v, HANDEDNESS, key)
         if self.fps is not None and not is_positive(self.fps):
             raise ConfigError(f"sequence.fps must be a finite number > 0, got {self.fps}")
         if self.start < 0 or (self.stop is not None and self.stop <= self.start):

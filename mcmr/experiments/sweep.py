@@ -92,11 +92,12 @@ def expand_jobs(overrides: list[str]) -> tuple[DictConfig, list[list[str]]]:
     from hydra.core.override_parser.overrides_parser import OverridesParser
     from hydra.errors import HydraException
 
-    from mcmr.experiments.compose import conf_dir, with_searchpath
+    from mcmr.experiments.compose import conf_dir, register_schema, with_searchpath
 
     try:
         parsed = OverridesParser.create().parse_overrides(list(overrides))
         fixed = with_searchpath([o.input_line for o in parsed if not o.is_sweep_override()])
+        register_schema()
         with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3"):
             cfg = compose("config", overrides=fixed, return_hydra_config=True)
     except HydraException as e:
@@ -178,7 +179,9 @@ def _run_sweep_locked(
 
     from hydra import compose, initialize_config_dir
 
-    from mcmr.experiments.compose import conf_dir
+    from mcmr.experiments.compose import conf_dir, register_schema
+
+    register_schema()
 
     scenes: dict[str, object] = {}
     summary = SweepSummary()

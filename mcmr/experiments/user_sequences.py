@@ -14,7 +14,13 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from mcmr.core.checks import is_positive
-from mcmr.core.conventions import HANDEDNESS, UP_AXES
+from mcmr.core.conventions import (
+    DEFAULT_HANDEDNESS,
+    DEFAULT_UP_AXIS,
+    HANDEDNESS,
+    UP_AXES,
+    check_choice,
+)
 from mcmr.core.errors import ConfigError
 from mcmr.experiments.compose import conf_dir, user_conf_dir
 from mcmr.experiments.config import is_safe_name
@@ -33,8 +39,8 @@ def add_sequence(
     contact: Sequence[str] | None = None,
     characters: Sequence[str] | None = None,
     force: bool = False,
-    up_axis: str = "y",
-    handedness: str = "right",
+    up_axis: str = DEFAULT_UP_AXIS,
+    handedness: str = DEFAULT_HANDEDNESS,
 ) -> Path:
     """Write a sequence config for the motion ``files`` (one per character) and return its path.
 
@@ -63,10 +69,8 @@ def add_sequence(
     for n in names:
         if not is_safe_name(n):
             raise ConfigError(f"character name {n!r}: use letters, digits, '_' and '-'")
-    if up_axis not in UP_AXES:
-        raise ConfigError(f"--up-axis must be one of {UP_AXES}, got {up_axis!r}")
-    if handedness not in HANDEDNESS:
-        raise ConfigError(f"--handedness must be one of {HANDEDNESS}, got {handedness!r}")
+    check_choice(up_axis, UP_AXES, "--up-axis")
+    check_choice(handedness, HANDEDNESS, "--handedness")
     if not is_positive(unit):
         raise ConfigError(f"--unit must be a finite number > 0, got {unit}")
     if fps is not None and not is_positive(fps):

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from mcmr.body.kinematics import resample_transforms
-from mcmr.core.conventions import CMU_UNIT_M, UP_AXES, to_canonical
+from mcmr.core.conventions import CMU_UNIT_M, UP_AXES, check_choice, to_canonical
 from mcmr.core.errors import BvhError, ConfigError
 from mcmr.io.atomic import atomic_write_text
 from mcmr.io.bvh import BvhData, local_transforms, read_bvh
@@ -553,8 +553,7 @@ def to_units_and_up(data: BvhData, unit: float, up: str = "z") -> BvhData:
     """
     if not (np.isfinite(unit) and unit > 0):
         raise ConfigError(f"{data.path}: unit must be a positive number of metres, got {unit}")
-    if up not in UP_AXES:
-        raise ConfigError(f"{data.path}: up must be one of {UP_AXES}, got {up!r}")
+    check_choice(up, UP_AXES, f"{data.path}: up")
     M = np.asarray(to_canonical(up)).T
     nodes = _nodes(data)
     for nd in nodes:

@@ -18,7 +18,14 @@ import numpy as np
 from mcmr.body.joints import JointSelection, select_joints
 from mcmr.body.kinematics import forward_kinematics, resample_transforms
 from mcmr.core.checks import is_positive
-from mcmr.core.conventions import HANDEDNESS, MIRROR_X, to_canonical
+from mcmr.core.conventions import (
+    DEFAULT_HANDEDNESS,
+    DEFAULT_UP_AXIS,
+    HANDEDNESS,
+    MIRROR_X,
+    check_choice,
+    to_canonical,
+)
 from mcmr.core.errors import ConfigError
 from mcmr.core.limits import Limits, check_load
 from mcmr.core.motion import Motion
@@ -62,8 +69,8 @@ class LoadOptions:
     source_fps: float | None = None
     rename: Mapping[str, str] | None = None
     attach: Mapping[str, str] | None = None
-    up_axis: str = "y"
-    handedness: str = "right"
+    up_axis: str = DEFAULT_UP_AXIS
+    handedness: str = DEFAULT_HANDEDNESS
     limits: Limits = field(default_factory=Limits)
     quote_lines: bool = True
 
@@ -238,10 +245,9 @@ def _fk(
         mats = M @ rot.as_matrix().reshape(n, J, 3, 3) @ M
         rot = type(rot).from_matrix(mats.reshape(-1, 3, 3))
         trans = trans @ M
-    elif options.handedness != "right":
-        raise ConfigError(f"{where}: handedness must be one of {HANDEDNESS}, got "
-                          f"{options.handedness!r}")  # fmt: skip
-    if options.up_axis != "y":  # the whole skeleton turns with its root(s): offsets stay local
+    else:
+        check_choice(options.handedness, HANDEDNESS, f"{where}: handedness")
+    if options.up_axis != DEFAULT_UP_AXIS:  # the skeleton turns with its root(s): offsets local
         C = to_canonical(options.up_axis)
         roots = np.flatnonzero(np.asarray(data.parents) < 0)
         n, J = trans.shape[:2]
