@@ -134,3 +134,27 @@ def test_measured_structure_of_the_built_in_operators(walk):
     for t in prob.terms:  # every built-in term declares what its operator does
         check_structure(t.name, t.structure, t.quad.A, scene.n_joints)
         assert got[t.name][0] == t.structure.frame_offset
+
+
+def test_problem_inputs_select_frames_and_characters(walk):
+    """One frozen bundle of a problem's inputs, cut as one for windows and groups."""
+    from mcmr.optimize.problem import SceneExtras
+    from mcmr.optimize.strategies import ProblemInputs
+
+    scene, lengths = walk
+    meshes, _ = build_meshes(scene.positions, "knn", 4)
+    S = np.arange(scene.n_joints * 3, dtype=float).reshape(-1, 3)
+    inputs = ProblemInputs(
+        scene, meshes, lengths, S, get_method("db_ws"), SolverConfig(), 0.0, SceneExtras()
+    )
+    win, joints = inputs.select(frames=slice(5, 9))
+    assert win.scene.n_frames == 4 and len(win.meshes.edges) == 4
+    np.testing.assert_array_equal(win.scene.positions, scene.positions[5:9])
+    np.testing.assert_array_equal(joints, np.arange(scene.n_joints))
+    b, joints = inputs.select(characters=np.array([1]))
+    np.testing.assert_array_equal(joints, np.flatnonzero(scene.character == 1))
+    np.testing.assert_array_equal(b.S, S[joints])
+    np.testing.assert_array_equal(b.lengths, lengths[scene.bone_character == 1])
+    np.testing.assert_array_equal(b.scene.positions, scene.positions[:, joints])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        inputs.cfg = SolverConfig(kind="banded")

@@ -65,3 +65,22 @@ def test_legs_told_from_arms_when_every_limb_leaves_at_one_joint():
     # each limb is two bones from the root: the knee (elbow) is the joint between them
     assert p.knees == ["ll", "rl"] and p.elbows == ["la", "ra"]
     assert p.stiffness["root"] == "stiff" and p.stiffness["head"] == "normal"
+
+
+def test_a_job_infers_a_foreign_rigs_parts_once(data_dir, tmp_path, monkeypatch):
+    """The skeleton is completed once per job, not again in the solve and the metrics (three
+    inferences per character before, each logged)."""
+    import mcmr.experiments.pipeline as pipeline
+
+    calls = []
+    real = pipeline.infer_parts
+    monkeypatch.setattr(
+        pipeline, "infer_parts", lambda *a, **k: calls.append(a[-1]) or real(*a, **k)
+    )
+    monkeypatch.setenv("MCMR_CACHE_DIR", str(tmp_path / "cache"))
+    run = compose_run_config(
+        f"data_dir={data_dir}", "+variant=lab2", "sequence.stop=40", "solver.morph_steps=2"
+    )
+    metrics = pipeline.run_to_dir(run, tmp_path / "job")
+    assert metrics["bone_err_max"] <= 1e-6
+    assert sorted(calls) == ["character 'A'", "character 'B'"]

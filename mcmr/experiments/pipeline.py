@@ -266,6 +266,8 @@ def complete_skeleton(skel: SkeletonConfig, scene: Scene) -> SkeletonConfig:
     config does not describe (another rig: its joints were inferred, ``Character.inferred``)
     inferred and added; entries the config names are kept as they are (a joint of a described
     file missing from them is an error later, naming it). Logs what it inferred."""
+    if any(s is scene and done is skel for s, done in _COMPLETED):
+        return skel  # completed for this scene already (run_to_dir, then solve and metrics)
     want = {
         "stiffness": not skel.stiffness,
         "spine": not skel.spine,
@@ -302,7 +304,14 @@ def complete_skeleton(skel: SkeletonConfig, scene: Scene) -> SkeletonConfig:
     over["foot_contact"] = dataclasses.replace(
         skel.foot_contact, joints=mine + [n for n in add if n not in mine]
     )
-    return dataclasses.replace(skel, **over)
+    done = dataclasses.replace(skel, **over)
+    _COMPLETED[:] = [*_COMPLETED[-1:], (scene, done)]
+    return done
+
+
+_COMPLETED: list[tuple[Scene, SkeletonConfig]] = []
+"""The last two (scene, completed skeleton) pairs, by identity: a job completes its skeleton
+once, not again in the solve and the metrics (the inference logs what it inferred once)."""
 
 
 def resolve_variant(run: RunConfig) -> RunConfig:

@@ -19,7 +19,7 @@ from mcmr.optimize.baseline import base_stats, scmr_retarget
 from mcmr.optimize.problem import SceneExtras
 from mcmr.optimize.result import RetargetResult
 from mcmr.optimize.settings import SolverConfig
-from mcmr.optimize.strategies import solve_scene, solve_windowed
+from mcmr.optimize.strategies import ProblemInputs, solve_scene, solve_windowed
 
 DECLARED_SLACK = 0.05
 """The declared contact pair is kept on the frames where it is within this (m) of its closest
@@ -181,11 +181,11 @@ def retarget(
     S = stiffness if (method.stiffness and stiffness is not None) else np.ones((m, 3))
     if S.shape != (m, 3):
         raise ConfigError(f"stiffness weights must be ({m}, 3), got {S.shape}")
-    args = (scene, meshes, lengths, S, method, cfg, floor_height, extras)
+    inputs = ProblemInputs(scene, meshes, lengths, S, method, cfg, floor_height, extras)
     if cfg.window and n > cfg.window:
-        sol, extra = solve_windowed(*args)
+        sol, extra = solve_windowed(inputs)
     else:
-        sol, extra = solve_scene(*args), {}
+        sol, extra = solve_scene(inputs), {}
     t_ret = time.perf_counter() - t0
     ok = sol.bone_err < cfg.tol and sol.kkt < cfg.kkt_tol and sol.feasible
     if extra:  # windows: blending re-projects the bones; stationarity is each window's

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+
 import numpy as np
 
 from mcmr.body.kinematics import set_bone_lengths
@@ -11,68 +14,109 @@ from mcmr.model.mesh import InteractionMeshes
 from mcmr.model.methods import Method
 from mcmr.optimize.groups import character_groups, frame_range, subproblem
 from mcmr.optimize.optimizer import solve_problem
-from mcmr.optimize.problem import SceneExtras, build_problem, couples_characters
+from mcmr.optimize.problem import Problem, SceneExtras, build_problem, couples_characters
 from mcmr.optimize.result import Solution
 from mcmr.optimize.settings import SolverConfig
 
 
-def solve_scene(
-    scene: Scene,
-    meshes: InteractionMeshes,
-    lengths: np.ndarray,
-    S: np.ndarray,
-    method: Method,
-    cfg: SolverConfig,
-    floor_height: float,
-    extras: SceneExtras,
-) -> Solution:
+@dataclass(frozen=True)
+class ProblemInputs:
+    """Everything one retargeting problem is built from, sliced as one for groups of
+    characters and temporal windows (:meth:`select`).
+
+    Attributes:
+        scene: the source scene. meshes: its interaction meshes (one per frame).
+        lengths: (B,) target bone lengths, metres. S: (m, 3) stiffness weights.
+        method, cfg: the method and the solver settings. floor_height: metres.
+        extras: per-scene inputs of mcmr's own parts (:class:`SceneExtras`).
+    """
+
+    scene: Scene
+    meshes: InteractionMeshes
+    lengths: np.ndarray
+    S: np.ndarray
+    method: Method
+    cfg: SolverConfig
+    floor_height: float
+    extras: SceneExtras
+
+    def select(
+        self, frames: slice = slice(None), characters: np.ndarray | None = None
+    ) -> tuple[ProblemInputs, np.ndarray]:
+        """The inputs of frames ``frames`` (a slice) and of the characters ``characters``
+        (indices; None: all), and the stacked joint indices they keep."""
+        scene, meshes, lengths, S, extras = (
+            self.scene,
+            self.meshes,
+            self.lengths,
+            self.S,
+            self.extras,
+        )
+        joints = np.arange(scene.n_joints)
+        if frames != slice(None):
+            start, stop, _ = frames.indices(scene.n_frames)
+            scene = frame_range(scene, start, stop)
+            meshes = InteractionMeshes(meshes.kind, meshes.edges[frames], meshes.n_joints)
+            extras = extras.select(frames, joints, slice(None))
+        if characters is not None:
+            scene, joints, bones, meshes = subproblem(scene, meshes, characters)
+            lengths, S = lengths[bones], S[joints]
+            extras = extras.select(slice(None), joints, bones)
+        return (
+            dataclasses.replace(
+                self, scene=scene, meshes=meshes, lengths=lengths, S=S, extras=extras
+            ),
+            joints,
+        )
+
+    def build(self) -> Problem:
+        """The problem's terms, constraints and Hessian (:func:`build_problem`)."""
+        return build_problem(
+            self.scene, self.meshes, self.lengths, self.S, self.method, self.cfg,
+            self.floor_height, self.extras,
+        )  # fmt: skip
+
+
+def solve_scene(inputs: ProblemInputs) -> Solution:
     """Solve a scene, group by independent group of characters.
 
     Characters that no mesh edge connects are solved apart unless a term or constraint of the
     problem couples characters in another way (collisions, source contacts)."""
-    coupled = couples_characters(method, extras, scene.n_characters)
-    groups = character_groups(scene, meshes) if cfg.split_groups and not coupled else []
+    scene, cfg = inputs.scene, inputs.cfg
+    coupled = couples_characters(inputs.method, inputs.extras, scene.n_characters)
+    groups = character_groups(scene, inputs.meshes) if cfg.split_groups and not coupled else []
     if len(groups) <= 1:
-        whole = build_problem(scene, meshes, lengths, S, method, cfg, floor_height, extras)
-        return solve_problem(whole, cfg)
+        return solve_problem(inputs.build(), cfg)
     x = np.empty_like(scene.positions)
     parts = []
     for group in groups:
-        sub, joints, bones, sub_meshes = subproblem(scene, meshes, group)
-        sub_extras = extras.select(slice(None), joints, bones)
-        problem = build_problem(
-            sub, sub_meshes, lengths[bones], S[joints], method, cfg, floor_height, sub_extras
-        )
-        part = solve_problem(problem, cfg)
+        sub, joints = inputs.select(characters=group)
+        part = solve_problem(sub.build(), cfg)
         x[:, joints] = part.x
         parts.append(part)
     return Solution.combine(parts, x)
 
 
-def _solve_window(scene, meshes, lengths, S, method, cfg, floor, extras, start, stop, threads):
+def _solve_window(inputs: ProblemInputs, start: int, stop: int, threads: int) -> Solution:
     from mcmr.core.threads import fixed_blas_threads
 
-    sub = frame_range(scene, start, stop)
-    sub_meshes = InteractionMeshes(meshes.kind, meshes.edges[start:stop], meshes.n_joints)
-    sub_extras = extras.select(slice(start, stop), np.arange(scene.n_joints), slice(None))
+    sub, _ = inputs.select(frames=slice(start, stop))
     # A joblib worker starts with its own BLAS thread count: use the caller's (mcmr.core.threads).
     with fixed_blas_threads(threads):
-        return solve_scene(sub, sub_meshes, lengths, S, method, cfg, floor, sub_extras)
+        return solve_scene(sub)
 
 
-def solve_windowed(scene, meshes, lengths, S, method, cfg, floor_height, extras):
+def solve_windowed(inputs: ProblemInputs) -> tuple[Solution, dict]:
     """Overlapping windows solved independently (joblib), cross-faded, bones re-projected.
 
     Returns the solution and the window diagnostics."""
     from mcmr.core.threads import blas_state
     from mcmr.optimize.windowed import blend_windows, window_ranges
 
+    scene, cfg, lengths = inputs.scene, inputs.cfg, inputs.lengths
     ranges = window_ranges(scene.n_frames, cfg.window, cfg.window_overlap)
     threads = max(1, blas_state()["blas_threads_actual"])
-    args = [
-        (scene, meshes, lengths, S, method, cfg, floor_height, extras, s, e, threads)
-        for s, e in ranges
-    ]
+    args = [(inputs, s, e, threads) for s, e in ranges]
     if cfg.n_jobs == 1 or len(ranges) == 1:
         parts = [_solve_window(*a) for a in args]
     else:
