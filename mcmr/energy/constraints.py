@@ -11,6 +11,7 @@ would cross it) has ``lam < 0``; one with ``lam > 0`` is released.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -279,6 +280,21 @@ TOUCH_MIN = 0.005
 normal is undefined there)."""
 
 
+class CapsulePairs(NamedTuple):
+    """The candidate bone pairs of one evaluation of :class:`CollisionConstraint`, (c,) each:
+    frame ``f`` and pair index ``k``, the axes' end points ``ends`` (a0, a1, b0, b1; (c, 3)
+    each), closest-point parameters ``s``, ``t``, axis distance ``d`` and radius sum ``rr``
+    (metres; -inf where touching axes get no row)."""
+
+    f: np.ndarray
+    k: np.ndarray
+    ends: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    s: np.ndarray
+    t: np.ndarray
+    d: np.ndarray
+    rr: np.ndarray
+
+
 class CollisionConstraint(Constraint):
     """Capsules (one per bone, radius scaled with its character) of different characters do
     not overlap: ``n . (p - q) >= r_a + r_b`` at the closest points p, q of the two axes, with
@@ -298,13 +314,12 @@ class CollisionConstraint(Constraint):
         self.active = np.zeros((scene.n_frames, len(self.ia)), dtype=bool)
         self._last = (np.zeros(0, np.int64), np.zeros(0, np.int64))
 
-    def _geometry(self, x: np.ndarray, ctx: StepContext):
+    def _geometry(self, x: np.ndarray, ctx: StepContext) -> CapsulePairs:
         """Closest points of the bone pairs that can touch, and of the active ones.
 
         Broad phase (exact): a pair whose axes' midpoints are farther apart than the two half
         lengths plus the radii cannot overlap, since every point of an axis lies within half
-        its length of its midpoint. Returns the candidates' frame and pair indices (f, k),
-        their axes' end points (c, 3) each, s, t, distance d and radius sum rr (c,)."""
+        its length of its midpoint."""
         b = self.bones
         j0, j1 = x[:, b[:, 0]], x[:, b[:, 1]]  # (n, bones, 3)
         mid, half = 0.5 * (j0 + j1), 0.5 * np.linalg.norm(j1 - j0, axis=-1)
@@ -323,12 +338,13 @@ class CollisionConstraint(Constraint):
             d_src = segment_closest(*src_ends)[2]
             rr = np.minimum(rr, d_src)
             rr = np.where(rr < TOUCH_MIN, -np.inf, rr)  # touching axes: no row
-        return f, k, ends, s, t, d, rr
+        return CapsulePairs(f=f, k=k, ends=ends, s=s, t=t, d=d, rr=rr)
 
     def rows(self, x, ctx):
         if not len(self.ia):
             return RowBlock.empty(self.m)
-        f, k, (a0, a1, b0, b1), s, t, d, rr = self._geometry(x, ctx)
+        g = self._geometry(x, ctx)
+        f, k, (a0, a1, b0, b1), s, t, d, rr = g.f, g.k, g.ends, g.s, g.t, g.d, g.rr
         self.active[f[d < rr], k[d < rr]] = True
         on = self.active[f, k] & np.isfinite(rr)
         f, k, a0, a1, b0, b1, s, t, rr = (v[on] for v in (f, k, a0, a1, b0, b1, s, t, rr))
@@ -372,14 +388,14 @@ class CollisionConstraint(Constraint):
     def violation(self, x, ctx):
         if not len(self.ia):
             return 0.0
-        *_, d, rr = self._geometry(x, ctx)
-        return float(max(0.0, (rr - d).max(initial=0.0)))
+        g = self._geometry(x, ctx)
+        return float(max(0.0, (g.rr - g.d).max(initial=0.0)))
 
     def frame_violation(self, x, ctx):
         out = np.zeros(x.shape[0])
         if len(self.ia):
-            f, _, _, _, _, d, rr = self._geometry(x, ctx)
-            np.maximum.at(out, f, np.maximum(0.0, rr - d))
+            g = self._geometry(x, ctx)
+            np.maximum.at(out, g.f, np.maximum(0.0, g.rr - g.d))
         return out
 
     def describe(self, frame, scene, ctx):
