@@ -11,7 +11,6 @@ from omegaconf import OmegaConf
 from mcmr.core.errors import DataError
 from mcmr.experiments.config import RunConfig, parse_run_config
 from mcmr.experiments.pipeline import character_selection, load_options, read_character
-from mcmr.io.data import locate
 from mcmr.io.export import write_bvh, write_positions_csv
 from mcmr.io.motion_file import SourceFrames, source_frames
 from mcmr.model.repeat import ping_pong_indices
@@ -35,7 +34,6 @@ def character_sources(run: RunConfig, z: dict) -> list[SourceFrames]:
     opts = load_options(run.sequence, run.limits)
     out = []
     for c, ch in enumerate(run.sequence.characters):
-        path = locate(ch.file, run.data_dir, key=f"sequence.characters[{ch.name}].file")
         own, data = read_character(ch, opts, run.data_dir)
         src = source_frames(data, own, character_selection(data, own, run.skeleton))
         if ch.offset is not None:  # placed beside the others, as the job loaded it
@@ -62,7 +60,7 @@ def character_sources(run: RunConfig, z: dict) -> list[SourceFrames]:
             mine, src.motion.positions, atol=1e-9
         ):
             raise DataError(
-                f"{path}: this file no longer gives the job's source motion (changed data or "
+                f"{data.path}: this file no longer gives the job's source motion (changed data or "
                 f"config since the job ran); cannot export"
             )
         out.append(src)

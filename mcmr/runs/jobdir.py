@@ -72,10 +72,7 @@ def read_outputs(run_dir: str | os.PathLike) -> dict[str, Any]:
     d = Path(run_dir)
     if not d.is_dir():
         raise DataError(f"{d}: no such job directory")
-    try:
-        st = json.loads((d / STATUS_JSON).read_text())
-    except (OSError, ValueError):
-        st = {}
+    st = read_status(d) or {}
     if st.get("status") == "failed":
         raise DataError(
             f"{d}: the job failed ({st.get('error_type', 'error')}: {st.get('error', '?')})"
