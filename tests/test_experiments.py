@@ -56,7 +56,7 @@ def test_every_group_has_options():
 @pytest.mark.parametrize(
     "experiment, n_jobs",
     [("paper_table1", 3 * 5), ("scale_sweep", 3 * 5 * 7), ("neighbor_sweep", 3 * 2 * 17),
-     ("frames_sweep", 2 * 2 * 4), ("motion_quality", 3 * 2 * 12)],
+     ("frames_sweep", 2 * 2 * 4), ("motion_quality", 3 * 2 * 13)],
 )  # fmt: skip
 def test_experiment_sweeps_expand(experiment, n_jobs):
     cfg, jobs = expand_jobs([f"experiment={experiment}"])

@@ -392,21 +392,22 @@ def test_merit_function_known_answer():
 
 def test_merit_steps_where_backtracking_creeps(data_dir):
     """high_five with A at 4.0x: every full step of the final morph step swings the partner's
-    forearm round and is cut to 1/16 by the monotone backtracking (56 linearisations); with
-    the merit function (mcmr's default) the same solution quality in 31."""
+    forearm round and is cut to 1/16 by the monotone backtracking (57 linearisations with the
+    leg term, 56 before it); with the merit function (mcmr's default) the same solution
+    quality in 41 (31 before the leg term)."""
     run, scene = _run(data_dir, "sequence=high_five", "method=mcmr", "target.scales=[4.0,1.0]")
     assert run.method.merit
     result, lengths = solve(run, scene)
     assert result.stats["converged"] and result.stats["bone_err_max"] < 1e-6
-    assert result.stats["iterations"] <= 40
+    assert result.stats["iterations"] <= 45
     q = quality_metrics(run, scene, result, lengths)
     assert all(_accept(pd.Series({**result.stats, **q, "scales": "4,1"})).values())
 
 
 @pytest.mark.slow
 def test_without_merit_steps_backtracking_creeps(data_dir):
-    """The same case with the paper's monotone backtracking alone: 56 linearisations."""
+    """The same case with the paper's monotone backtracking alone: 57 linearisations."""
     run, scene = _run(data_dir, "sequence=high_five", "method=mcmr", "target.scales=[4.0,1.0]",
                       "method.merit=false")  # fmt: skip
     result, _ = solve(run, scene)
-    assert result.stats["converged"] and result.stats["iterations"] > 45
+    assert result.stats["converged"] and result.stats["iterations"] > 50

@@ -186,3 +186,50 @@ def test_stationarity_test_moves_the_paper_methods_by_under_a_millimetre(high_fi
     b, _ = high_five_runs[("db_ws", ("solver.kkt_tol=1e9",))]  # the old, bones-only test
     assert a.stats["iterations"] >= b.stats["iterations"]
     assert np.abs(a.positions - b.positions).max() <= 1e-3
+
+
+def _handshake(data_dir, *overrides):
+    run = compose_run_config(f"data_dir={data_dir}", "sequence=handshake", *overrides)
+    scene = load_scene(run.sequence, run.skeleton, run.data_dir)
+    result, lengths = solve(run, scene)
+    return result, quality_metrics(run, scene, result, lengths)
+
+
+@pytest.mark.realdata
+def test_a_4x_giant_does_not_squat_to_shake_a_hand(data_dir):
+    """handshake, A at 4.0x: without the leg term the giant lowers itself to the partner's hand
+    by folding its knees (about 15 deg more flexed than the source on average, a quarter of
+    the samples 30 deg more); with it within 10 deg (7.4 measured), the handshake kept."""
+    args = ("method=mcmr", "target.scales=[4.0,1.0]")
+    r, q = _handshake(data_dir, *args)
+    _, without = _handshake(data_dir, *args, "method.leg_weight=0")
+    assert without["knee_flex_change_mean_deg_c0"] > 12 and without["knee_flexed30_frac_c0"] > 0.2
+    assert abs(q["knee_flex_change_mean_deg_c0"]) <= 9 and q["knee_flexed30_frac_c0"] <= 0.02
+    assert r.stats["converged"] and r.stats["bone_err_max"] < 1e-6
+    assert q["contact_gap_change"] <= 0.05 and q["lowest_joint_lift_max_c1"] <= 0.03
+
+
+def test_leg_joints_are_the_knees_parent_and_child():
+    from mcmr.optimize.api import leg_joints
+
+    scene = two_sticks(4)  # per character: Hips, Spine, Head, Hand, Knee (of Hips), Foot
+    assert leg_joints(scene, ["Knee"]).tolist() == [[0, 5], [6, 11]]
+    with pytest.raises(ConfigError, match=r"skeleton.knees: 'Spine' of character 'A' must have"):
+        leg_joints(scene, ["Spine"])  # two children (Head, Hand)
+    with pytest.raises(ConfigError, match=r"skeleton.knees: 'Hips' of character 'A' must have"):
+        leg_joints(scene, ["Hips"])  # a root
+    with pytest.raises(ConfigError, match=r"skeleton.knees: no joint named \['Nope'\]"):
+        leg_joints(scene, ["Nope"])
+
+
+def test_select_keeps_the_legs_inside_the_selection():
+    legs = np.array([[1, 2], [5, 6]])
+    ex = SceneExtras(legs=legs).select(slice(0, 3), np.array([4, 5, 6, 7]), np.arange(3))
+    assert ex.legs.tolist() == [[1, 2]]
+
+
+def test_small_characters_hold_their_feet_tighter():
+    from mcmr.energy.terms import slide_weights
+
+    w = slide_weights(1000.0, np.array([0, 0, 1, 2]), np.array([2.0, 1.0, 0.25]))
+    assert w.tolist() == [1000.0, 1000.0, 1000.0, 16000.0]

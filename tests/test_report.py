@@ -262,3 +262,18 @@ def test_motion_quality_claims_count_the_acceptance_tests(tmp_path):
     assert folds.verdict == "found" and "70.0" in folds.measured
     assert drags.verdict == "found"
     assert keeps.verdict == "reproduced" and "9/9 (DB-WS 6)" in keeps.measured
+
+
+def test_the_slide_test_scales_the_sources_slide_with_the_character():
+    """A 4x giant whose source foot slides 5 cm in a stance may slide 20 cm (the scaled
+    source's), a 0.25x character 1 cm (the floor of the test), not the unscaled 5 cm."""
+    from mcmr.report.summary import _accept
+
+    def slide_ok(scales, out):
+        row = pd.Series({**GOOD, "scales": scales, "foot_slide_c0": out,
+                         "foot_slide_source_c0": 0.05})  # fmt: skip
+        return _accept(row)["slide"]
+
+    assert slide_ok("4,1", 0.19) and not slide_ok("4,1", 0.21)
+    assert slide_ok("1,1", 0.049) and not slide_ok("1,1", 0.051)
+    assert slide_ok("0.25,1", 0.0099) and not slide_ok("0.25,1", 0.02)

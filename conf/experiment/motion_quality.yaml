@@ -11,4 +11,4 @@ hydra:
     params:
       sequence: high_five,handshake,threat
       target.scales: "[2.0,1.0],[0.5,1.0]"
-      method: srp_wos,srp_ws,db_wos,db_ws,scmr,mcmr,mcmr_cross_mean,db_ws_scaled,db_ws_contacts,db_ws_floor,db_ws_collisions,db_ws_interaction
+      method: srp_wos,srp_ws,db_wos,db_ws,scmr,mcmr,mcmr_cross_mean,db_ws_scaled,db_ws_contacts,db_ws_floor,db_ws_collisions,db_ws_interaction,db_ws_legs

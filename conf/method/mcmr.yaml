@@ -17,6 +17,7 @@ lift: true            # no character above its scaled source height over the flo
 lift_height: 0.3      # ...on the frames where the lowest source joint is this close to the floor
 touch: true           # bones touching in the source may stay as close as there (no collision row)
 anchor_weight: 1.0    # an unscaled character away from the others stays its source (pull per joint)
+leg_weight: 1.0       # each leg's hip-to-ankle distance (its knee flexion) kept, scaled: no squatting
 curvature_after: 20   # a final step not converged in 20 linearisations goes on with SQP steps
 merit: true           # steps backtracking would cut hard are judged by a merit function instead
 pin_weight: 0.1       # roots held closer to their (height-scaled) source paths than solver's 0.01

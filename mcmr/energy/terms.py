@@ -218,6 +218,16 @@ def planted_height(src_h: np.ndarray, char: np.ndarray, floor: float, scale: np.
     return np.maximum(floor + scale[char] * (src_h - floor), floor)
 
 
+def slide_weights(weight: float, char: np.ndarray, final_scale: np.ndarray) -> np.ndarray:
+    """(J,) slide weight of each foot joint (``char``: its character): ``weight`` for a
+    character at least its source's size, ``weight / s^2`` for one of size factor s < 1. The
+    term is in metres, and a slide that is nothing on a giant is a stride on a character a
+    quarter of the size: the test scales the source's slide with the character (salsa with A
+    at 0.25x: A's feet slide 0.088 m in a stance with one weight, 0.009 m with this)."""
+    s = np.asarray(final_scale, dtype=np.float64)[char]
+    return weight * np.maximum(1.0, 1.0 / s**2)
+
+
 class SlideTerm(Term):
     """Planted feet do not slide: frame-to-frame motion of a foot joint within a stance
     (consecutive planted frames). Horizontal target 0; vertical target the change of the
@@ -225,7 +235,9 @@ class SlideTerm(Term):
     on the feasible set and changes no solution. It is there so that every axis block of Q is
     the same (the schur solver then factors one matrix for the three axes: docs/performance.md).
     Couples frames one apart, joint by joint and axis by axis (diagonal blocks), as the banded
-    solver needs."""
+    solver needs.
+
+    ``w``: the weight, or (J,) one per foot joint (:func:`slide_weights`)."""
 
     name = "slide"
     structure = TermStructure(frame_offset=1)  # frame-to-frame motion of a foot
@@ -246,7 +258,8 @@ class SlideTerm(Term):
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
             shape=(3 * len(f), 3 * m * scene.n_frames),
         )
-        self.quad = QuadraticTerm("slide", A, np.full(3 * len(f), w), np.zeros(3 * len(f)))
+        wj = np.broadcast_to(np.asarray(w, dtype=np.float64), (len(joints),))[j]
+        self.quad = QuadraticTerm("slide", A, np.tile(wj, 3), np.zeros(3 * len(f)))
         self._f, self._j, self._floor = f, j, floor
         self._src_h = scene.positions[:, joints, UP_AXIS]  # (n, J)
         self._char = scene.character[joints]
@@ -314,3 +327,46 @@ class AnchorTerm(Term):
         on = np.flatnonzero(np.repeat(w.ravel(), 3) > 0)
         A = sp.csr_matrix((np.ones(len(on)), (np.arange(len(on)), on)), shape=(len(on), 3 * m * n))
         self.quad = QuadraticTerm("anchor", A, np.repeat(w.ravel(), 3)[on], V.ravel()[on])
+
+
+class LegTerm(Term):
+    """A character does not squat: each leg's hip-to-ankle distance, which with hard bone
+    lengths fixes its knee flexion, stays the source's scaled with the character. Rows
+    ``x_ankle - x_hip -> s_c L_src u`` per leg and frame, every axis, with ``L_src`` the
+    source's hip-to-ankle distance on that frame and ``u`` the leg's direction in the previous
+    morph step's result: the operator is fixed (Q is built once), the length is held and the
+    direction follows the solve one step behind (docs/method.md, part 14). Within one frame,
+    axis by axis, the same on every axis: both linear solvers keep their structure.
+
+    ``legs``: (L, 2) stacked (hip, ankle) joints, the knee's parent and its child.
+    """
+
+    name = "legs"
+
+    def __init__(self, scene: Scene, legs: np.ndarray, w: float) -> None:
+        n, m = scene.n_frames, scene.n_joints
+        hip, ankle = legs[:, 0], legs[:, 1]
+        L = len(legs)
+        f = np.repeat(np.arange(n), 3 * L)
+        ax = np.tile(np.arange(3), n * L)
+        h = np.tile(np.repeat(hip, 3), n)
+        a = np.tile(np.repeat(ankle, 3), n)
+        rows = np.arange(len(f))
+        A = sp.csr_matrix(
+            (
+                np.r_[np.ones(len(f)), -np.ones(len(f))],
+                (np.r_[rows, rows], np.r_[flat_index(f, a, ax, m), flat_index(f, h, ax, m)]),
+            ),
+            shape=(len(f), 3 * m * n),
+        )
+        P = scene.positions
+        self._hip, self._ankle = hip, ankle
+        self._length = np.linalg.norm(P[:, ankle] - P[:, hip], axis=-1)  # (n, L)
+        self._char = scene.character[hip]
+        self.quad = QuadraticTerm("legs", A, np.full(len(f), float(w)), A @ P.ravel())
+
+    def target(self, ctx: StepContext, x: np.ndarray) -> np.ndarray:
+        d = x[:, self._ankle] - x[:, self._hip]  # (n, L, 3)
+        norm = np.linalg.norm(d, axis=-1, keepdims=True)
+        u = d / np.maximum(norm, 1e-12)
+        return (u * (self._length * ctx.scale[self._char])[..., None]).ravel()

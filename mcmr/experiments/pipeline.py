@@ -349,6 +349,7 @@ def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
         end_effectors=tuple(run.skeleton.end_effectors),
         contact_threshold=run.sequence.contact_threshold,
         contact=run.sequence.contact,
+        knees=tuple(run.skeleton.knees),
     )
     return result, lengths
 

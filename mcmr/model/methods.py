@@ -33,7 +33,9 @@ class Method:
         contacts: hold the source's planted feet on the (scaled) floor, without sliding.
         floor: no joint of any character below the floor (inequality, active set).
         collisions: no capsule of one character inside another's (inequality, active set).
-        slide_weight: weight of the no-sliding term of planted feet (per-frame differences, m).
+        slide_weight: weight of the no-sliding term of planted feet (per-frame differences, m),
+            divided by s^2 for a character of size factor s < 1
+            (:func:`mcmr.energy.terms.slide_weights`).
         interaction_contacts: end effectors of different characters in contact in the source
             keep their source offset (a soft term of weight ``interaction_weight``).
         pin_weight: the root pin's weight for this method (None: ``solver.pin_weight``).
@@ -63,6 +65,10 @@ class Method:
             instead by an exact-penalty merit function (energy plus multiplier-weighted bone
             and constraint violations), and taken where that falls (:mod:`mcmr.optimize.merit`;
             False: the paper's monotone backtracking alone).
+        leg_weight: each leg's hip-to-ankle distance (with hard bones: its knee flexion) held
+            at the source's scaled with the character, soft with this weight (m^-2), its
+            direction following the solve (:class:`mcmr.energy.terms.LegTerm`; the legs are
+            the knees of the skeleton config, or inferred; 0: off).
         terms: further energy terms by name and weight, each one file in :mod:`mcmr.energy`
             registered with :func:`mcmr.energy.terms.register_term` (e.g.
             ``+method.terms.velocity=0.5``: :mod:`mcmr.energy.velocity`); a weight of 0 is off.
@@ -90,6 +96,7 @@ class Method:
     merit: bool = False
     anchor_weight: float = 0.0
     anchor_distance: tuple[float, float] = (0.3, 0.8)
+    leg_weight: float = 0.0
     terms: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -121,7 +128,8 @@ class Method:
         if self.lift_height is not None and not (0 < self.lift_height < 100):
             raise ConfigError(f"method.lift_height must be null or > 0 m, got {self.lift_height!r}")
         for key in (
-            "slide_weight", "interaction_weight", "contact_distance", "lift_margin", "anchor_weight"
+            "slide_weight", "interaction_weight", "contact_distance", "lift_margin",
+            "anchor_weight", "leg_weight",
         ):  # fmt: skip
             v = getattr(self, key)
             if not (v >= 0 and v < float("inf")):

@@ -87,11 +87,14 @@ def scene_extras(
     end_effectors: Sequence[str] = (),
     contact_threshold: float | None = None,
     contact: Sequence[str] | None = None,
+    knees: Sequence[str] = (),
 ) -> SceneExtras:
-    """The planted source feet, capsule radii and source contacts that ``method``'s parts need.
+    """The planted source feet, capsule radii, source contacts and legs that ``method``'s parts
+    need.
 
     ``contact_threshold``: metres (None: ``method.contact_distance`` times the characters'
-    mean span); ``contact``: the declared pair (:func:`contact_pairs`).
+    mean span); ``contact``: the declared pair (:func:`contact_pairs`); ``knees``: the knee
+    joints' names (:func:`leg_joints`).
 
     Raises ConfigError when the method needs what the skeleton config does not give.
     """
@@ -124,7 +127,35 @@ def scene_extras(
         if contact_threshold is None:
             contact_threshold = method.contact_distance * float(character_spans(scene).mean())
         pairs = contact_pairs(scene, end_effectors, contact_threshold, contact)
-    return SceneExtras(planted, capsule_radius if method.collisions else None, pairs)
+    legs = None
+    if method.leg_weight > 0:
+        if not knees:
+            raise ConfigError(
+                f"method {method.name!r} holds the legs (method.leg_weight) but skeleton.knees "
+                f"is empty"
+            )
+        legs = leg_joints(scene, knees)
+    return SceneExtras(planted, capsule_radius if method.collisions else None, pairs, legs)
+
+
+def leg_joints(scene: Scene, knees: Sequence[str]) -> np.ndarray:
+    """(L, 2) stacked (hip, ankle) of every joint named in ``knees``: its parent and its one
+    child. Raises ConfigError naming the knee when it is a root or has not exactly one child,
+    and when no joint of the scene is named in ``knees``."""
+    names = np.asarray(scene.joint_names)
+    out = []
+    for k in np.flatnonzero(np.isin(names, list(knees))):
+        children = np.flatnonzero(scene.parents == k)
+        if scene.parents[k] < 0 or len(children) != 1:
+            who = scene.characters[scene.character[k]].name
+            raise ConfigError(
+                f"skeleton.knees: {str(names[k])!r} of character {who!r} must have a parent and "
+                f"exactly one child (it has {len(children)} children)"
+            )
+        out.append((scene.parents[k], children[0]))
+    if not out:
+        raise ConfigError(f"skeleton.knees: no joint named {list(knees)[:4]} in the scene")
+    return np.asarray(out, dtype=np.int64).reshape(-1, 2)
 
 
 def retarget(
@@ -141,6 +172,7 @@ def retarget(
     end_effectors: Sequence[str] = (),
     contact_threshold: float | None = None,
     contact: Sequence[str] | None = None,
+    knees: Sequence[str] = (),
 ) -> RetargetResult:
     """Retarget ``scene`` to the target bone ``lengths`` (B,) with ``method``.
 
@@ -156,6 +188,7 @@ def retarget(
             characters (closer than the threshold, m; None: ``method.contact_distance`` of the
             characters' span) are kept, and the declared pair ``contact`` near its closest
             approach (``method.interaction_contacts``; :func:`scene_extras`).
+        knees: the knee joints whose legs ``method.leg_weight`` holds.
 
     Raises:
         SolverError: singular system or divergence. ConvergenceError: see above.
@@ -170,8 +203,9 @@ def retarget(
         return scmr_retarget(scene, lengths, floor_height)
     n, m = scene.n_frames, scene.n_joints
     extras = scene_extras(
-        scene, method, foot_contact, capsule_radius, end_effectors, contact_threshold, contact
-    )
+        scene, method, foot_contact, capsule_radius, end_effectors, contact_threshold, contact,
+        knees,
+    )  # fmt: skip
 
     t0 = time.perf_counter()
     meshes, _ = build_meshes(scene.positions, method.mesh, n_neighbors)

@@ -26,11 +26,13 @@ from mcmr.energy.terms import (
     AnchorTerm,
     InteractionTerm,
     LaplacianTerm,
+    LegTerm,
     PinTerm,
     SlideTerm,
     StepContext,
     Term,
     plugin_term,
+    slide_weights,
 )
 from mcmr.model.mesh import InteractionMeshes
 from mcmr.model.methods import Method
@@ -47,11 +49,13 @@ class SceneExtras:
         radius: (B,) capsule radius of each bone at scale 1, metres (None: no collisions).
         contact_pairs: (K, 3) (frame, joint a, joint b) end effectors of different characters
             in contact in the source (None: no interaction term).
+        legs: (L, 2) stacked (hip, ankle) of each knee (None: no leg term).
     """
 
     planted: np.ndarray | None = None
     radius: np.ndarray | None = None
     contact_pairs: np.ndarray | None = None
+    legs: np.ndarray | None = None
 
     def select(self, frames: slice, joints: np.ndarray, bones: np.ndarray) -> SceneExtras:
         """The extras of frames ``frames`` (a slice) and stacked ``joints``/``bones``."""
@@ -65,10 +69,17 @@ class SceneExtras:
             pairs = pairs[keep]
             pairs = np.stack([pairs[:, 0] - start, remap[pairs[:, 1]], remap[pairs[:, 2]]], 1)
             pairs = pairs[(pairs[:, 1] >= 0) & (pairs[:, 2] >= 0)]
+        legs = self.legs
+        if legs is not None:
+            remap = -np.ones(int(max(joints.max(initial=0), legs.max(initial=0))) + 1, int)
+            remap[joints] = np.arange(len(joints))
+            legs = remap[legs].reshape(-1, 2)
+            legs = legs[(legs >= 0).all(axis=1)]
         return SceneExtras(
             None if self.planted is None else self.planted[frames][:, joints],
             None if self.radius is None else self.radius[bones],
             pairs,
+            legs,
         )
 
 
@@ -148,9 +159,10 @@ def build_problem(
     if planted is not None and planted.any():
         joints = np.flatnonzero(planted.any(axis=0))
         if method.slide_weight > 0:
-            terms.append(
-                SlideTerm(scene, joints, planted[:, joints], method.slide_weight, floor_height)
+            w = slide_weights(
+                method.slide_weight, scene.character[joints], height_scales(scene, lengths)
             )
+            terms.append(SlideTerm(scene, joints, planted[:, joints], w, floor_height))
         constraints.append(ContactConstraint(scene, planted, floor_height))
     if method.anchor_weight > 0 and scene.n_characters > 1:
         final = height_scales(scene, lengths)
@@ -158,6 +170,8 @@ def build_problem(
             terms.append(AnchorTerm(scene, final, method.anchor_weight, *method.anchor_distance))
     if _interaction_on(method, extras) and method.interaction_weight > 0:
         terms.append(InteractionTerm(scene, extras.contact_pairs, method.interaction_weight))
+    if method.leg_weight > 0 and extras.legs is not None and len(extras.legs):
+        terms.append(LegTerm(scene, extras.legs, method.leg_weight))
     if method.floor:
         constraints.append(FloorConstraint(scene.n_frames, scene.n_joints, floor_height, planted))
     if method.lift:

@@ -335,7 +335,8 @@ ACCEPTANCE = (
     ("floor", "no joint more than 1 cm below the floor"),
     ("lift", "no character's lowest joint ever more than 3 cm above its scaled source's"),
     ("partner", "every unscaled character's mean displacement outside the interaction <= 5 cm"),
-    ("slide", "foot slide in a stance <= 1 cm or no more than the source's"),
+    ("slide", "foot slide in a stance <= 1 cm or no more than the source's scaled with the "
+              "character (a character twice the size slides twice as far)"),
     ("contact", "end effectors within 0.25 m in the source: distance at the closest approach "
                 "within 5 cm of the source's; the declared contact pair's gap too"),
     ("capsules", "capsule penetration (scaled capsules, beyond the source's own closeness) "
@@ -355,7 +356,10 @@ def _accept(row: pd.Series) -> dict[str, bool]:
     chars = range(len(scales))
     scaled = [c for c in chars if scales[c] != 1.0] or [0]
     unscaled = [c for c in chars if scales[c] == 1.0]
-    slide = all(num(f"foot_slide_c{c}") <= max(0.01, num(f"foot_slide_source_c{c}")) for c in chars)
+    slide = all(
+        num(f"foot_slide_c{c}") <= max(0.01, scales[c] * num(f"foot_slide_source_c{c}"))
+        for c in chars
+    )
     # a missing value fails where the job should have measured it (a declared contact, the
     # knees of a scaled character, capsules); none where nothing exists to measure
     declared = g("contact_frame") is not None and not pd.isna(g("contact_frame"))
