@@ -35,7 +35,7 @@ from mcmr.model.mesh import build_meshes
 from mcmr.model.stiffness import stiffness_weights
 from mcmr.model.targets import target_lengths
 from mcmr.optimize.api import scene_extras
-from mcmr.optimize.problem import build_problem
+from mcmr.optimize.problem import ProblemInputs
 
 SIGN = {"contacts": 0, "floor": -1, "lift": 1, "collisions": -1}
 """Row A x = r of each constraint as a QP row: 0 equality, -1 A x >= r, +1 A x <= r."""
@@ -56,22 +56,24 @@ def subproblem(seq: str, variant: str):
         scene, run.method, run.skeleton.foot_contact, capsule_radii(run, scene),
         tuple(run.skeleton.end_effectors), run.sequence.contact_threshold, run.sequence.contact,
     )  # fmt: skip
-    problem = build_problem(
+    problem = ProblemInputs(
         scene, meshes, lengths, S, run.method, run.solver, run.skeleton.floor_height, extras
-    )
+    ).build()
     k = run.solver.morph_steps
     ctx = problem.context(k, k)
     x = scene.positions
-    active = [con.rows(x, ctx) for con in problem.constraints]  # mcmr's first active set
-    for con in problem.constraints:  # the QP's candidates: every row that could become active
+    cons = problem.constraints
+    pairs = list(zip(cons, [c.new_state() for c in cons], strict=True))
+    active = [con.rows(x, ctx, st) for con, st in pairs]  # mcmr's first active set
+    for con, st in pairs:  # the QP's candidates: every row that could become active
         if con.name == "floor":
-            con.active[:] = ~con.skip
+            st.on[:] = ~con.skip
         elif con.name == "lift":
-            con.active[:] = True
+            st.on[:] = True
         elif con.name == "collisions":
             f, k = con._geometry(x, ctx)[:2]  # the broad phase's pairs
-            con.active[f, k] = True
-    candidates = [con.rows(x, ctx) for con in problem.constraints]
+            st.on[f, k] = True
+    candidates = [con.rows(x, ctx, st) for con, st in pairs]
     return problem, ctx, x, active, candidates
 
 

@@ -180,7 +180,7 @@ def test_bench_banded_cholesky_floor(benchmark, conf_dir, data_dir, real_scenes,
     from mcmr.energy.operators import linearise_bones
     from mcmr.linsolve.banded import BandedSolver
     from mcmr.model.methods import get_method
-    from mcmr.optimize import build_problem
+    from mcmr.optimize import ProblemInputs
 
     run = compose_run(conf_dir, data_dir, "method=db_ws", "target.scales=[2.0,1.0]")
     scene = real_scenes["high_five"]
@@ -188,7 +188,7 @@ def test_bench_banded_cholesky_floor(benchmark, conf_dir, data_dir, real_scenes,
     method = get_method(run.method.name)
     meshes, _ = build_meshes(scene.positions, method.mesh, run.mesh.n_neighbors)
     S = np.ones((scene.n_joints, 3))
-    problem = build_problem(scene, meshes, lengths, S, method, run.solver, 0.0)
+    problem = ProblemInputs(scene, meshes, lengths, S, method, run.solver, 0.0).build()
     solver = BandedSolver()
     solver.prepare(problem.Q, scene.n_frames, scene.n_joints)
     ab = solver.reduce(linearise_bones(scene.positions, scene.bones, lengths)).ab

@@ -16,7 +16,7 @@ from mcmr.linsolve.reference import ReferenceSolver
 from mcmr.model.mesh import build_meshes
 from mcmr.model.methods import get_method
 from mcmr.model.targets import target_lengths
-from mcmr.optimize import SolverConfig, build_problem
+from mcmr.optimize import ProblemInputs, SolverConfig
 
 N_FRAMES = 4
 
@@ -245,7 +245,7 @@ def test_problem_energy_equals_loop_built_reference(
     )
     lengths = target_lengths(scene, [2.0, 0.5])
     floor = -0.2
-    prob = build_problem(scene, meshes, lengths, S, get_method("db_ws"), cfg, floor)
+    prob = ProblemInputs(scene, meshes, lengths, S, get_method("db_ws"), cfg, floor).build()
     x_prev = scene.positions + rng.normal(scale=0.05, size=scene.positions.shape)
     ctx = prob.context(step, cfg.morph_steps)
     Qd, cd, const = dense_step_energy(scene, meshes, S, lengths, cfg, step, x_prev, floor)

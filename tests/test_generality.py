@@ -363,14 +363,14 @@ def test_merit_function_known_answer():
     from mcmr.model.mesh import build_meshes
     from mcmr.model.methods import Method
     from mcmr.optimize.merit import NU, Merit
-    from mcmr.optimize.problem import build_problem
+    from mcmr.optimize.problem import ProblemInputs
 
     scene = two_sticks(n=4)
     n, m, B = scene.n_frames, scene.n_joints, len(scene.bones)
     meshes, _ = build_meshes(scene.positions, "knn", 4)
-    problem = build_problem(
+    problem = ProblemInputs(
         scene, meshes, scene.source_lengths, np.ones((m, 3)), Method(), SolverConfig(), 0.0
-    )
+    ).build()
     ctx = problem.context(1, 1)
     rng = np.random.default_rng(0)
     c = rng.standard_normal(3 * m * n)

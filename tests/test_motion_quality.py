@@ -12,7 +12,7 @@ from mcmr.model.footplants import FootContactSpec, planted, stances
 from mcmr.model.mesh import build_meshes
 from mcmr.model.methods import Method, get_method
 from mcmr.model.targets import target_lengths
-from mcmr.optimize import SolverConfig, build_problem, retarget
+from mcmr.optimize import ProblemInputs, SolverConfig, retarget
 from mcmr.optimize.optimizer import kkt_residual
 from mcmr.optimize.problem import SceneExtras
 
@@ -118,7 +118,7 @@ def test_kkt_residual_tells_the_minimiser_from_a_feasible_point():
     S = np.ones((scene.n_joints, 3))
     for relative, stationary in ((True, True), (False, False)):
         cfg = SolverConfig(acceleration="relative" if relative else "absolute", w_acc=5.0)
-        problem = build_problem(scene, meshes, lengths, S, get_method("db_ws"), cfg, 0.0)
+        problem = ProblemInputs(scene, meshes, lengths, S, get_method("db_ws"), cfg, 0.0).build()
         ctx = problem.context(1, 1)
         c = problem.rhs(ctx, scene.positions)
         r = kkt_residual(problem, scene.positions, c, ctx)

@@ -18,7 +18,7 @@ from mcmr.energy.terms import PLUGIN_TERMS, Term, register_term
 from mcmr.model.mesh import build_meshes
 from mcmr.model.methods import get_method
 from mcmr.model.targets import target_lengths
-from mcmr.optimize import SolverConfig, build_problem, retarget
+from mcmr.optimize import ProblemInputs, SolverConfig, retarget
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +71,7 @@ def test_the_velocity_term_through_the_command_line_config():
 def _problem(scene, lengths, method):
     meshes, _ = build_meshes(scene.positions, "knn", 4)
     S = np.ones((scene.n_joints, 3))
-    return build_problem(scene, meshes, lengths, S, method, SolverConfig(), 0.0)
+    return ProblemInputs(scene, meshes, lengths, S, method, SolverConfig(), 0.0).build()
 
 
 def test_an_unknown_term_is_refused_with_the_registered_ones(walk):
@@ -138,8 +138,7 @@ def test_measured_structure_of_the_built_in_operators(walk):
 
 def test_problem_inputs_select_frames_and_characters(walk):
     """One frozen bundle of a problem's inputs, cut as one for windows and groups."""
-    from mcmr.optimize.problem import SceneExtras
-    from mcmr.optimize.strategies import ProblemInputs
+    from mcmr.optimize.problem import ProblemInputs, SceneExtras
 
     scene, lengths = walk
     meshes, _ = build_meshes(scene.positions, "knn", 4)
@@ -158,3 +157,45 @@ def test_problem_inputs_select_frames_and_characters(walk):
     np.testing.assert_array_equal(b.scene.positions, scene.positions[:, joints])
     with pytest.raises(dataclasses.FrozenInstanceError):
         inputs.cfg = SolverConfig(kind="banded")
+
+
+def test_a_built_in_term_is_one_function_in_the_list(walk, monkeypatch):
+    """build_problem runs BUILT_IN_TERMS and names no term: a function appended to the list
+    is in the problem, in order, with nothing else changed."""
+    from mcmr.energy.velocity import VelocityTerm
+    from mcmr.optimize import problem as problem_module
+
+    plain = _problem(*walk, get_method("db_ws"))
+    names = [t.name for t in plain.terms]
+    assert names == ["laplacian", "acceleration", "pin"]
+    extra = (*problem_module.BUILT_IN_TERMS, lambda p: VelocityTerm(p.scene, 2.0))
+    monkeypatch.setattr(problem_module, "BUILT_IN_TERMS", extra)
+    more = _problem(*walk, get_method("db_ws"))
+    assert [t.name for t in more.terms] == [*names, "velocity"]
+    assert (more.Q - plain.Q).count_nonzero() > 0
+
+
+def test_a_plugin_inequality_is_one_class_and_one_config_key(walk):
+    """The worked example mcmr.energy.ceiling: ``method.constraints.ceiling`` keeps every joint
+    under a height; the active set is the Inequality base class's. A at 2.0x rises to its
+    scaled height without it, stays under the ceiling with it (to the constraints' 0.1 mm)."""
+    scene, lengths = walk
+    cfg = SolverConfig(kind="banded")
+    base = get_method("db_ws")
+    free = retarget(scene, lengths, base, solver=cfg, n_neighbors=4)
+    top = float(free.positions[..., 1].max())
+    ceiling = round(0.9 * top, 3)
+    under = dataclasses.replace(base, constraints={"ceiling": ceiling})
+    held = retarget(scene, lengths, under, solver=cfg, n_neighbors=4)
+    assert held.stats["converged"] and held.stats["bone_err_max"] < 1e-6
+    assert float(held.positions[..., 1].max()) <= ceiling + 1e-4 < top - 0.05
+    with pytest.raises(ConfigError, match=r"method.constraints: no constraint 'roof'; regis"):
+        retarget(scene, lengths, dataclasses.replace(base, constraints={"roof": 1.0}),
+                 solver=cfg, n_neighbors=4)  # fmt: skip
+
+
+def test_the_ceiling_is_one_config_key_on_the_command_line():
+    from mcmr.experiments.compose import compose_run_config
+
+    run = compose_run_config("method=mcmr", "+method.constraints.ceiling=2.6")
+    assert run.method.constraints == {"ceiling": 2.6}

@@ -221,6 +221,8 @@ def test_collision_rows_stay_for_active_pairs_the_broad_phase_would_skip():
     x = scene.positions.copy()
     x[:, scene.character == 0, 0] -= 3.0  # far apart: nothing near
     assert len(con._geometry(x, ctx)[0]) == 0
-    con.active[2, 5] = True  # still active from an earlier iterate
-    block = con.rows(x, ctx)
+    state = con.new_state()
+    state.on[2, 5] = True  # still active from an earlier iterate
+    block = con.rows(x, ctx, state)
     assert list(block.frames) == [2] and block.A.shape[0] == 1
+    assert len(con.rows(x, ctx, con.new_state()).frames) == 0  # a new solve: none

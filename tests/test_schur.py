@@ -260,3 +260,35 @@ def test_schur_finds_dependent_rows_that_appear_without_changing_the_row_count()
     s.solve(np.zeros(3 * m * n), lin, FrameRows.from_rows(n, m, [(2, a, 0.1), (2, b, 0.1)]))
     with pytest.raises(SolverError, match="frame are linearly dependent"):
         s.solve(np.zeros(3 * m * n), lin, FrameRows.from_rows(n, m, [(2, a, 0.1), (2, a, 0.2)]))
+
+
+def test_a_problem_solved_twice_gives_the_same_answer_and_measuring_changes_nothing():
+    """The constraints hold no state: the active sets are the solve's (a second solve of the
+    same problem starts from empty ones, as the auto fallback does), and the stationarity test
+    reads them without changing them."""
+    import copy
+
+    from mcmr.model.mesh import build_meshes
+    from mcmr.optimize import ProblemInputs
+    from mcmr.optimize.api import scene_extras
+    from mcmr.optimize.optimizer import kkt_residual, new_states, solve_problem
+
+    scene = _sticks_pushed_together()
+    lengths = target_lengths(scene, [1.6, 1.0])
+    radius = np.full(len(scene.bones), 0.05)
+    cfg = SolverConfig(kind="banded", max_iter=300)
+    meshes, _ = build_meshes(scene.positions, "knn", 4)
+    extras = scene_extras(scene, MCMR, FOOT, radius)
+    problem = ProblemInputs(scene, meshes, lengths, np.ones((scene.n_joints, 3)), MCMR, cfg,
+                            0.0, extras).build()  # fmt: skip
+    first, second = solve_problem(problem, cfg), solve_problem(problem, cfg)
+    assert first.active_rows > 0  # the floor or collision rows were active at the end
+    np.testing.assert_array_equal(first.x, second.x)
+    assert first.iterations == second.iterations
+    ctx = problem.context(cfg.morph_steps, cfg.morph_steps)
+    states = new_states(problem)
+    before = copy.deepcopy(states)
+    c = problem.rhs(ctx, first.x)
+    kkt_residual(problem, first.x, c, ctx, states)
+    for a, b in zip(states, before, strict=True):
+        assert (a is None and b is None) or np.array_equal(a.on, b.on)

@@ -13,7 +13,7 @@ from mcmr.linsolve.reference import ReferenceSolver
 from mcmr.model.methods import MESH_METHODS, get_method
 from mcmr.model.stiffness import stiffness_weights
 from mcmr.model.targets import height_scales, target_lengths
-from mcmr.optimize import SolverConfig, build_problem, retarget, scmr_retarget
+from mcmr.optimize import ProblemInputs, SolverConfig, retarget, scmr_retarget
 
 W = {"stiff": 10.0, "normal": 1.0, "loose": 0.1}
 
@@ -112,7 +112,7 @@ def test_final_step_is_the_constrained_minimiser(monkeypatch, name):
     for k in ("t_pre_per_frame", "t_retarget_per_frame", "t_total_per_frame"):
         assert r.stats[k] > 0
 
-    prob = build_problem(scene, r.meshes, lengths, S, method, cfg, FLOOR_HEIGHT)
+    prob = ProblemInputs(scene, r.meshes, lengths, S, method, cfg, FLOOR_HEIGHT).build()
     ctx = prob.context(cfg.morph_steps, cfg.morph_steps)
     x_prev = seen[0]
     Q, c = prob.Q.toarray(), prob.rhs(ctx, x_prev)
@@ -179,7 +179,7 @@ def test_identity_target_with_absolute_acceleration_moves_joints_a_little(scene,
     g[1:-1] -= 2 * acc
     g[2:] += acc
     g = cfg.w_acc * g.ravel()
-    Q = build_problem(scene, r.meshes, scene.source_lengths, S, method, cfg, FLOOR_HEIGHT).Q
+    Q = ProblemInputs(scene, r.meshes, scene.source_lengths, S, method, cfg, FLOOR_HEIGHT).build().Q
     Qi = np.linalg.inv(Q.toarray())
     bound = 2 * np.sqrt(g @ Qi @ g) * np.sqrt(np.diag(Qi))
     assert bound.max() < 0.015 * scene.source_lengths.min()

@@ -6,6 +6,14 @@ Each constraint gives, at the current iterate, rows ``a . x_i = r`` over one fra
 null space and hands each constraint the multipliers of its own rows back. Sign convention:
 ``Q x - c + A^T lam = 0``; a row written as ``a . x >= r`` that holds the solution (the energy
 would cross it) has ``lam < 0``; one with ``lam > 0`` is released.
+
+A constraint is fixed once built; what changes during a solve, an inequality's active set, is
+an :class:`ActiveSet` the optimiser asks for (:meth:`Constraint.new_state`) and hands back to
+``rows``, ``release`` and ``describe``: a solve that starts again (the ``auto`` solver's
+fallback) starts from new states, and measuring at an iterate changes nothing. A new
+inequality (an :class:`Inequality`) says which candidates it has, which of them the iterate
+violates and the rows of the active ones; the bookkeeping (activation, release by the
+multipliers' sign, merged rows) is the base class's.
 """
 
 from __future__ import annotations
@@ -19,7 +27,38 @@ from mcmr.body.geometry import segment_closest
 from mcmr.core.conventions import UP_AXIS
 from mcmr.core.scene import Scene
 from mcmr.energy.operators import FrameRows
-from mcmr.energy.terms import StepContext, planted_height
+from mcmr.energy.terms import StepContext, import_plugins, planted_height
+
+PLUGIN_CONSTRAINTS: dict[str, type[Constraint]] = {}
+"""Hard constraints a method switches on by name (``method.constraints: {name: value}``), each
+built as ``cls(scene, value)``; filled by :func:`register_constraint` in the modules of
+:mod:`mcmr.energy` (worked example: :mod:`mcmr.energy.ceiling`)."""
+
+
+def register_constraint(key: str):
+    """Class decorator: the constraint ``method.constraints.<key>`` switches on."""
+
+    def add(cls: type[Constraint]) -> type[Constraint]:
+        if PLUGIN_CONSTRAINTS.get(key, cls) is not cls:
+            raise ValueError(f"constraint {key!r} is registered twice")
+        PLUGIN_CONSTRAINTS[key] = cls
+        return cls
+
+    return add
+
+
+def plugin_constraint(key: str) -> type[Constraint]:
+    """The constraint class registered as ``key``. ConfigError for an unknown key."""
+    if key not in PLUGIN_CONSTRAINTS:
+        import_plugins()
+    if key not in PLUGIN_CONSTRAINTS:
+        from mcmr.core.errors import ConfigError
+
+        raise ConfigError(
+            f"method.constraints: no constraint {key!r}; registered: {sorted(PLUGIN_CONSTRAINTS)}"
+        )
+    return PLUGIN_CONSTRAINTS[key]
+
 
 RELEASE_EPS = 1e-9
 """A multiplier above this releases an inequality row (it pushes the solution into it)."""
@@ -84,6 +123,22 @@ def stack_rows(n: int, m: int, blocks: list[RowBlock]) -> tuple[FrameRows, list[
     return FrameRows(A, r, count), where
 
 
+@dataclass
+class ActiveSet:
+    """An inequality's state in one solve.
+
+    Attributes:
+        on: bool array over the constraint's candidates: the rows it holds.
+        last: index arrays (into ``on``) of the candidates of the rows last handed out.
+        owner: for each of those candidates, the row (of the rows handed out) standing for it
+            where nearly parallel rows were merged (None: one row each).
+    """
+
+    on: np.ndarray
+    last: tuple[np.ndarray, ...] = ()
+    owner: np.ndarray | None = None
+
+
 class Constraint:
     """Rows at the current iterate; ``release`` takes their multipliers (inequalities).
 
@@ -93,10 +148,14 @@ class Constraint:
     couples_characters = False
     tolerance = 1e-4
 
-    def rows(self, x: np.ndarray, ctx: StepContext) -> RowBlock:
+    def new_state(self) -> ActiveSet | None:
+        """The state a solve starts from (None: an equality has none)."""
+        return None
+
+    def rows(self, x: np.ndarray, ctx: StepContext, state: ActiveSet | None) -> RowBlock:
         raise NotImplementedError
 
-    def release(self, lam: np.ndarray) -> None:
+    def release(self, lam: np.ndarray, state: ActiveSet | None) -> None:
         """Multipliers of the rows last returned by :meth:`rows` (same order)."""
 
     def violation(self, x: np.ndarray, ctx: StepContext) -> float:
@@ -107,17 +166,47 @@ class Constraint:
         """(n,) largest violation per frame, metres."""
         return np.zeros(x.shape[0])
 
-    def describe(self, frame: int, scene: Scene, ctx: StepContext) -> list[str]:
+    def describe(
+        self, frame: int, scene: Scene, ctx: StepContext, state: ActiveSet | None
+    ) -> list[str]:
         """This constraint's rows at ``frame``, in words (for an error that says what holds a
         frame that does not converge)."""
         return []
+
+
+class Inequality(Constraint):
+    """An inequality by an active set over a fixed array of candidates (shape ``shape``): a
+    candidate the iterate violates becomes active and stays active until its row's multiplier
+    releases it (``sign`` +1: a row ``a . x >= r``, released by ``lam > 0``; -1: ``a . x <=
+    r``, released by ``lam < 0``)."""
+
+    sign = 1.0
+    shape: tuple[int, ...] = (0,)
+
+    def new_state(self) -> ActiveSet:
+        empty = tuple(np.zeros(0, np.int64) for _ in self.shape)
+        return ActiveSet(np.zeros(self.shape, dtype=bool), empty)
+
+    def hand_out(self, state: ActiveSet, last: tuple[np.ndarray, ...], block: RowBlock,
+                 owner: np.ndarray | None = None) -> RowBlock:  # fmt: skip
+        """Record that ``block``'s rows are those of candidates ``last`` and return it."""
+        state.last, state.owner = last, owner
+        return block
+
+    def release(self, lam, state):
+        if state.owner is not None:
+            if not len(state.last[0]):
+                return
+            lam = lam[state.owner]
+        out = self.sign * lam > RELEASE_EPS
+        state.on[tuple(ix[out] for ix in state.last)] = False
 
 
 def _who(scene: Scene, j: int) -> str:
     return f"{scene.characters[scene.character[j]].name}/{scene.joint_names[j]}"
 
 
-def _unit_rows(m: int, joints: np.ndarray, axis: int) -> np.ndarray:
+def unit_rows(m: int, joints: np.ndarray, axis: int) -> np.ndarray:
     A = np.zeros((len(joints), 3 * m))
     A[np.arange(len(joints)), 3 * joints + axis] = 1.0
     return A
@@ -134,12 +223,12 @@ class ContactConstraint(Constraint):
         self.src_h = scene.positions[self.f, self.j, UP_AXIS]
         self.char = scene.character[self.j]
         self.floor = floor
-        self.A = _unit_rows(scene.n_joints, self.j, UP_AXIS)
+        self.A = unit_rows(scene.n_joints, self.j, UP_AXIS)
 
     def targets(self, ctx: StepContext) -> np.ndarray:
         return planted_height(self.src_h, self.char, self.floor, ctx.scale)
 
-    def rows(self, x, ctx):
+    def rows(self, x, ctx, state):
         return RowBlock(self.f, self.A, self.targets(ctx))
 
     def violation(self, x, ctx):
@@ -153,14 +242,14 @@ class ContactConstraint(Constraint):
             np.maximum.at(out, self.f, np.abs(x[self.f, self.j, UP_AXIS] - self.targets(ctx)))
         return out
 
-    def describe(self, frame, scene, ctx):
+    def describe(self, frame, scene, ctx, state):
         on = self.f == frame
         h = self.targets(ctx)[on]
         pairs = zip(self.j[on], h, strict=True)
         return [f"planted foot {_who(scene, j)} held at {v:.3f} m" for j, v in pairs]
 
 
-class FloorConstraint(Constraint):
+class FloorConstraint(Inequality):
     """No joint below the floor: ``y >= floor``, rows for the active (frame, joint) pairs.
 
     A pair becomes active when the iterate puts it below the floor and stays active until its
@@ -171,21 +260,15 @@ class FloorConstraint(Constraint):
     name = "floor"
 
     def __init__(self, n: int, m: int, floor: float, skip: np.ndarray | None = None) -> None:
-        self.active = np.zeros((n, m), dtype=bool)
+        self.shape = (n, m)  # candidates: every (frame, joint)
         self.skip = np.zeros((n, m), dtype=bool) if skip is None else skip
         self.floor, self.m = floor, m
-        self._last = (np.zeros(0, np.int64), np.zeros(0, np.int64))
 
-    def rows(self, x, ctx):
-        self.active |= (x[..., UP_AXIS] < self.floor - 1e-9) & ~self.skip
-        f, j = np.nonzero(self.active)
-        self._last = (f, j)
-        return RowBlock(f, _unit_rows(self.m, j, UP_AXIS), np.full(len(f), self.floor))
-
-    def release(self, lam):
-        f, j = self._last
-        out = lam > RELEASE_EPS
-        self.active[f[out], j[out]] = False
+    def rows(self, x, ctx, state):
+        state.on |= (x[..., UP_AXIS] < self.floor - 1e-9) & ~self.skip
+        f, j = np.nonzero(state.on)
+        block = RowBlock(f, unit_rows(self.m, j, UP_AXIS), np.full(len(f), self.floor))
+        return self.hand_out(state, (f, j), block)
 
     def violation(self, x, ctx):
         return float(max(0.0, (self.floor - x[..., UP_AXIS]).max()))
@@ -193,12 +276,12 @@ class FloorConstraint(Constraint):
     def frame_violation(self, x, ctx):
         return np.maximum(0.0, (self.floor - x[..., UP_AXIS]).max(axis=1))
 
-    def describe(self, frame, scene, ctx):
-        js = np.flatnonzero(self.active[frame])
+    def describe(self, frame, scene, ctx, state):
+        js = np.flatnonzero(state.on[frame])
         return [f"{_who(scene, j)} on the floor" for j in js]
 
 
-class LiftConstraint(Constraint):
+class LiftConstraint(Inequality):
     """No character rises above its scaled source height over the floor: on every frame, the
     joint of each character that is lowest in the source stays at most ``margin`` above its
     source height scaled about the floor with the character (the step's factor):
@@ -238,22 +321,19 @@ class LiftConstraint(Constraint):
         self.src_h = y[f, j]
         self.char = scene.character[j]
         self.floor, self.margin, self.m = floor, margin, scene.n_joints
-        self.active = np.zeros(len(f), dtype=bool)
-        self._last = np.zeros(0, np.int64)
+        self.shape = (len(f),)  # candidates: the (frame, lowest joint) pairs
+
+    sign = -1.0  # y <= bound: the row holds the joint down while lam > 0
 
     def bounds(self, ctx: StepContext) -> np.ndarray:
         return planted_height(self.src_h, self.char, self.floor, ctx.scale) + self.margin
 
-    def rows(self, x, ctx):
+    def rows(self, x, ctx, state):
         h = self.bounds(ctx)
-        self.active |= x[self.f, self.j, UP_AXIS] > h + 1e-9
-        on = np.flatnonzero(self.active)
-        self._last = on
-        return RowBlock(self.f[on], _unit_rows(self.m, self.j[on], UP_AXIS), h[on])
-
-    def release(self, lam):
-        # the row holds the joint down while lam > 0 (the energy would lift it)
-        self.active[self._last[lam < -RELEASE_EPS]] = False
+        state.on |= x[self.f, self.j, UP_AXIS] > h + 1e-9
+        on = np.flatnonzero(state.on)
+        block = RowBlock(self.f[on], unit_rows(self.m, self.j[on], UP_AXIS), h[on])
+        return self.hand_out(state, (on,), block)
 
     def violation(self, x, ctx):
         if not len(self.f):
@@ -268,8 +348,8 @@ class LiftConstraint(Constraint):
             )
         return out
 
-    def describe(self, frame, scene, ctx):
-        on = (self.f == frame) & self.active
+    def describe(self, frame, scene, ctx, state):
+        on = (self.f == frame) & state.on
         h = self.bounds(ctx)[on]
         return [f"{_who(scene, j)} held down at {v:.3f} m (no lift above the source)"
                 for j, v in zip(self.j[on], h, strict=True)]  # fmt: skip
@@ -295,7 +375,7 @@ class CapsulePairs(NamedTuple):
     rr: np.ndarray
 
 
-class CollisionConstraint(Constraint):
+class CollisionConstraint(Inequality):
     """Capsules (one per bone, radius scaled with its character) of different characters do
     not overlap: ``n . (p - q) >= r_a + r_b`` at the closest points p, q of the two axes, with
     n, p's and q's bone parameters fixed at the iterate (re-linearised every iteration).
@@ -311,11 +391,12 @@ class CollisionConstraint(Constraint):
         self.ia, self.ib = np.nonzero(bc[:, None] < bc[None, :])  # bone pairs across characters
         self.bones, self.radius, self.bc = scene.bones, radius, bc
         self.m = scene.n_joints
-        self.active = np.zeros((scene.n_frames, len(self.ia)), dtype=bool)
-        self._last = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+        self.shape = (scene.n_frames, len(self.ia))  # candidates: (frame, bone pair)
 
-    def _geometry(self, x: np.ndarray, ctx: StepContext) -> CapsulePairs:
-        """Closest points of the bone pairs that can touch, and of the active ones.
+    def _geometry(
+        self, x: np.ndarray, ctx: StepContext, active: np.ndarray | None = None
+    ) -> CapsulePairs:
+        """Closest points of the bone pairs that can touch, and of the ``active`` ones.
 
         Broad phase (exact): a pair whose axes' midpoints are farther apart than the two half
         lengths plus the radii cannot overlap, since every point of an axis lies within half
@@ -327,7 +408,7 @@ class CollisionConstraint(Constraint):
         reach = half[:, self.ia] + half[:, self.ib] + (r[self.ia] + r[self.ib])
         g = mid[:, self.ia] - mid[:, self.ib]
         near = np.einsum("...i,...i->...", g, g) < reach * reach
-        f, k = np.nonzero(near | self.active)
+        f, k = np.nonzero(near if active is None else near | active)
         ia, ib = self.ia[k], self.ib[k]
         ends = j0[f, ia], j1[f, ia], j0[f, ib], j1[f, ib]
         s, t, d = segment_closest(*ends)
@@ -340,17 +421,16 @@ class CollisionConstraint(Constraint):
             rr = np.where(rr < TOUCH_MIN, -np.inf, rr)  # touching axes: no row
         return CapsulePairs(f=f, k=k, ends=ends, s=s, t=t, d=d, rr=rr)
 
-    def rows(self, x, ctx):
+    def rows(self, x, ctx, state):
         if not len(self.ia):
             return RowBlock.empty(self.m)
-        g = self._geometry(x, ctx)
+        g = self._geometry(x, ctx, state.on)
         f, k, (a0, a1, b0, b1), s, t, d, rr = g.f, g.k, g.ends, g.s, g.t, g.d, g.rr
-        self.active[f[d < rr], k[d < rr]] = True
-        on = self.active[f, k] & np.isfinite(rr)
+        state.on[f[d < rr], k[d < rr]] = True
+        on = state.on[f, k] & np.isfinite(rr)
         f, k, a0, a1, b0, b1, s, t, rr = (v[on] for v in (f, k, a0, a1, b0, b1, s, t, rr))
-        self._last = (f, k)
         if not len(f):
-            return RowBlock.empty(self.m)
+            return self.hand_out(state, (f, k), RowBlock.empty(self.m), np.zeros(0, np.int64))
         p = a0 + s[:, None] * (a1 - a0)
         q = b0 + t[:, None] * (b1 - b0)
         nrm = p - q
@@ -375,15 +455,7 @@ class CollisionConstraint(Constraint):
         # are parallel to within PARALLEL_COS (they share its multiplier).
         rhs = rr
         keep, owner = _distinct_rows(f, A, rhs)
-        self._inverse = owner
-        return RowBlock(f[keep], A[keep], rhs[keep])
-
-    def release(self, lam):
-        f, k = self._last
-        if not len(f):
-            return
-        out = lam[self._inverse] > RELEASE_EPS
-        self.active[f[out], k[out]] = False
+        return self.hand_out(state, (f, k), RowBlock(f[keep], A[keep], rhs[keep]), owner)
 
     def violation(self, x, ctx):
         if not len(self.ia):
@@ -398,8 +470,8 @@ class CollisionConstraint(Constraint):
             np.maximum.at(out, g.f, np.maximum(0.0, g.rr - g.d))
         return out
 
-    def describe(self, frame, scene, ctx):
-        ks = np.flatnonzero(self.active[frame])
+    def describe(self, frame, scene, ctx, state):
+        ks = np.flatnonzero(state.on[frame])
         b = self.bones
         return [f"{_who(scene, b[self.ia[k], 0])} kept clear of {_who(scene, b[self.ib[k], 0])}"
                 for k in ks]  # fmt: skip

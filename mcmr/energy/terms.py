@@ -43,17 +43,23 @@ def register_term(key: str):
     return add
 
 
-def plugin_term(key: str) -> type[Term]:
-    """The term class registered as ``key``; every module of :mod:`mcmr.energy` is imported
-    first, so a term's own file is all that registers it. ConfigError for an unknown key."""
+def import_plugins() -> None:
+    """Import every module of :mod:`mcmr.energy`, so that a plug-in term's or constraint's own
+    file is all that registers it."""
     import importlib
     import pkgutil
 
     import mcmr.energy as package
 
+    for info in pkgutil.iter_modules(package.__path__):
+        importlib.import_module(f"{package.__name__}.{info.name}")
+
+
+def plugin_term(key: str) -> type[Term]:
+    """The term class registered as ``key`` (:func:`import_plugins` first). ConfigError for an
+    unknown key."""
     if key not in PLUGIN_TERMS:
-        for info in pkgutil.iter_modules(package.__path__):
-            importlib.import_module(f"{package.__name__}.{info.name}")
+        import_plugins()
     if key not in PLUGIN_TERMS:
         from mcmr.core.errors import ConfigError
 

@@ -46,7 +46,8 @@ from mcmr.model.repeat import loop_with_reverse
 from mcmr.model.stiffness import stiffness_weights
 from mcmr.model.targets import target_lengths
 from mcmr.optimize import RetargetResult, SolverConfig, retarget
-from mcmr.optimize.settings import resolve_kind
+from mcmr.optimize.auto import fit_fallback
+from mcmr.optimize.auto import memory_kind as auto_memory_kind
 from mcmr.runs.jobdir import RUN_CONFIG, write_outputs
 
 log = logging.getLogger("mcmr")
@@ -355,22 +356,17 @@ def solve(run: RunConfig, scene: Scene) -> tuple[RetargetResult, np.ndarray]:
 
 
 def memory_kind(run: RunConfig) -> str:
-    """The solver a job's memory is estimated for (:data:`mcmr.core.limits.BYTES_PER_FRAME_JOINT2`):
-    ``solver.kind`` resolved, and schur with per-axis stiffness weights counted apart (one
-    energy factor and one set of Q^-1 blocks per axis instead of one for all three)."""
-    kind = resolve_kind(run.solver.kind)
-    if kind == "schur" and run.method.stiffness:
-        per_axis = [w for w in run.stiffness.weights.values() if not np.isscalar(w)]
-        if any(len(set(map(float, w))) > 1 for w in per_axis):
-            return "schur_per_axis"
-    return kind
+    """The solver a job's memory is estimated for (:func:`mcmr.optimize.auto.memory_kind`)."""
+    per_axis = [w for w in run.stiffness.weights.values() if not np.isscalar(w)]
+    anisotropic = run.method.stiffness and any(len(set(map(float, w))) > 1 for w in per_axis)
+    return auto_memory_kind(run.solver.kind, anisotropic)
 
 
 def fit_solver_memory(run: RunConfig, scene: Scene) -> SolverConfig:
     """``run.solver``, or a windowed copy of it when the full solve's estimated memory exceeds
     ``limits.memory_gb`` and no window is set (logged as a warning;
-    :func:`mcmr.core.limits.fit_window`). With ``solver.kind=auto``, the banded fallback is turned
-    off where banded's own estimate would not fit."""
+    :func:`mcmr.core.limits.fit_window`), with the ``auto`` solver's banded hand-over kept only
+    where it fits (:func:`mcmr.optimize.auto.fit_fallback`)."""
     s = run.solver
     kind = memory_kind(run)
     jobs = (os.cpu_count() or 1) if s.n_jobs == -1 else s.n_jobs
@@ -380,13 +376,8 @@ def fit_solver_memory(run: RunConfig, scene: Scene) -> SolverConfig:
     if choice.window != s.window:
         log.warning("%s: %s", run.sequence.name, choice.message)
         s = dataclasses.replace(s, window=choice.window)
-    if s.kind == "auto" and s.fallback:
-        # banded may take over a (window's) solve only where its own estimate fits the budget
-        frames = min(s.window or scene.n_frames, scene.n_frames)
-        share = run.limits.memory_gb * 2**30 / max(1, jobs if s.window else 1)
-        if solve_bytes(frames, scene.n_joints, "banded") > share:
-            s = dataclasses.replace(s, fallback=False)
-    return s
+    share = run.limits.memory_gb * 2**30 / max(1, jobs if s.window else 1)
+    return fit_fallback(s, scene.n_frames, scene.n_joints, share)
 
 
 def capsule_radii(run: RunConfig, scene: Scene) -> np.ndarray:

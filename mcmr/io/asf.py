@@ -46,7 +46,7 @@ then needs classes for ``Neck`` (``conf/sequence/high_five_asf.yaml`` adds them)
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -182,6 +182,7 @@ class AsfAmcData:
     quats: np.ndarray
     translations: np.ndarray
     fps: float = DEFAULT_AMC_FPS
+    has_rotations = True
 
     @property
     def n_frames(self) -> int:
@@ -265,145 +266,184 @@ def _order(lines: _Lines, line: int, tok: str, what: str) -> str:
     return tok
 
 
+@dataclass
+class _AsfRead:
+    """What the sections of an ASF file have said so far (:func:`parse_asf`)."""
+
+    limits: Limits
+    sections: dict[str, int] = field(default_factory=dict)
+    name: str = ""
+    length_unit: float = 1.0
+    mass_unit: float = 1.0
+    degrees: bool = True
+    root_order: tuple[str, ...] | None = None
+    root_axis_order: str = "XYZ"
+    root_pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    root_orient: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    raw_bones: list[tuple[int, dict[str, tuple[int, list[str]]]]] = field(default_factory=list)
+    hier: list[tuple[int, list[str]]] = field(default_factory=list)
+    named: int = 0
+
+
+def _entries(lines: _Lines, what: str):
+    """The lines of a section, up to the next ':section' keyword."""
+    while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
+        yield lines.next(what)
+
+
+def _asf_version(lines: _Lines, toks: list[str], r: _AsfRead) -> None:
+    pass
+
+
+def _asf_name(lines: _Lines, toks: list[str], r: _AsfRead) -> None:
+    r.name = " ".join(toks[1:])
+
+
+def _asf_units(lines: _Lines, toks: list[str], r: _AsfRead) -> None:
+    for uno, ut in _entries(lines, "a unit"):
+        if len(ut) != 2:
+            raise lines.fail(uno, f"expected 'mass|length|angle VALUE', got {lines.show(ut)}")
+        if ut[0] == "angle":
+            if ut[1].lower() not in ("deg", "rad"):
+                raise lines.fail(uno, f"angle unit must be deg or rad, got {lines.show(ut[1])}")
+            r.degrees = ut[1].lower() == "deg"
+        elif ut[0] in ("mass", "length"):
+            v = float(_nums(lines, uno, ut[1:], 1, f"{ut[0]} unit")[0])
+            if not is_positive(v):
+                raise lines.fail(uno, f"{ut[0]} unit must be a finite number > 0, got {v}")
+            if ut[0] == "mass":
+                r.mass_unit = v
+            else:
+                r.length_unit = v
+        else:
+            raise lines.fail(uno, f"unknown unit {lines.show(ut[0])}")
+
+
+def _asf_documentation(lines: _Lines, toks: list[str], r: _AsfRead) -> None:
+    for _ in _entries(lines, "documentation"):
+        pass
+
+
+def _asf_root(lines: _Lines, toks: list[str], r: _AsfRead) -> None:
+    for rno, rt in _entries(lines, "a root entry"):
+        if rt[0] == "order":
+            chans = [c.upper() for c in rt[1:]]
+            bad = [c for c in chans if c not in _ROOT_CH]
+            if bad or len(set(chans)) != len(chans):
+                raise lines.fail(rno, f"bad root order {lines.show(rt[1:])}")
+            r.root_order = tuple(_ROOT_CH[c] for c in chans)
+        elif rt[0] == "axis":
+            if len(rt) != 2:
+                raise lines.fail(rno, f"root axis needs one order, got {lines.show(rt[1:])}")
+            r.root_axis_order = _order(lines, rno, rt[1].upper(), "root axis")
+        elif rt[0] == "position":
+            r.root_pos = _nums(lines, rno, rt[1:], 3, "root position")
+        elif rt[0] == "orientation":
+            r.root_orient = _nums(lines, rno, rt[1:], 3, "root orientation")
+        else:
+            raise lines.fail(rno, f"unknown root entry {lines.show(rt[0])}")
+
+
+def _asf_bonedata(lines: _Lines, toks: list[str], r: _AsfRead) -> None:
+    for bno, bt in _entries(lines, "'begin'"):
+        if len(r.raw_bones) + 1 >= r.limits.max_joints:  # the root is a joint too
+            raise lines.fail(
+                bno,
+                f"more than limits.max_joints = {r.limits.max_joints} joints (the root and "
+                f"its bones)",
+            )
+        if bt != ["begin"]:
+            raise lines.fail(bno, f"expected 'begin' in :bonedata, got {lines.show(bt)}")
+        r.raw_bones.append((bno, _bone_fields(lines, bno)))
+
+
+def _bone_fields(lines: _Lines, bno: int) -> dict[str, tuple[int, list[str]]]:
+    """The fields of the bone block opened at line ``bno``, up to its 'end'."""
+    fields: dict[str, tuple[int, list[str]]] = {}
+    while True:
+        fno, ft = lines.next(f"'end' of the bone block opened at line {bno}")
+        if ft == ["end"]:
+            return fields
+        if ft[0].startswith(":") or ft == ["begin"]:
+            raise lines.fail(fno, f"bone block opened at line {bno} has no 'end'")
+        if ft[0] == "limits" or ft[0].startswith("("):
+            continue  # limits, possibly over several lines: not used
+        if ft[0] in fields:
+            raise lines.fail(fno, f"{lines.show(ft[0])} repeated in the bone block")
+        if len(fields) >= MAX_BONE_FIELDS:
+            raise lines.fail(fno, f"more than {MAX_BONE_FIELDS} fields in a bone block")
+        fields[ft[0]] = (fno, ft[1:])
+
+
+def _asf_hierarchy(lines: _Lines, toks: list[str], r: _AsfRead) -> None:
+    hno, ht = lines.next("'begin'")
+    if ht != ["begin"]:
+        raise lines.fail(hno, f"expected 'begin' in :hierarchy, got {lines.show(ht)}")
+    while True:
+        hno, ht = lines.next("'end' of :hierarchy")
+        if ht == ["end"]:
+            return
+        if ht[0].startswith(":"):
+            raise lines.fail(hno, ":hierarchy has no 'end'")
+        r.named += len(ht)
+        if r.named > 2 * r.limits.max_joints:  # each bone named as a child and a parent
+            raise lines.fail(hno, "the :hierarchy names more bones than limits.max_joints allows")
+        r.hier.append((hno, ht))
+
+
+_ASF_SECTIONS = {
+    ":version": _asf_version,
+    ":name": _asf_name,
+    ":units": _asf_units,
+    ":documentation": _asf_documentation,
+    ":root": _asf_root,
+    ":bonedata": _asf_bonedata,
+    ":hierarchy": _asf_hierarchy,
+}
+"""Each ASF section's reader: it takes the section's keyword line and reads its entries."""
+
+
 def parse_asf(
     text: str | TextLines, path: str = "<string>", limits: Limits | None = None
 ) -> AsfSkeleton:
     """Parse ASF text (a string, or a file's lines streamed by :func:`read_asf`). Raises
     :class:`AsfAmcError` naming the file and line (also for more bones than
     ``limits.max_joints``)."""
-    limits = limits or Limits()
     lines = _source(text, path)
-    sections: dict[str, int] = {}
-    name, length_unit, mass_unit, degrees = "", 1.0, 1.0, True
-    root_order: tuple[str, ...] | None = None
-    root_axis_order, root_pos, root_orient = "XYZ", np.zeros(3), np.zeros(3)
-    raw_bones: list[tuple[int, dict[str, tuple[int, list[str]]]]] = []
-    hier: list[tuple[int, list[str]]] = []
-    named = 0
-
+    r = _AsfRead(limits or Limits())
     while lines.peek() is not None:
         no, toks = lines.next("a section")
         key = toks[0]
         if not key.startswith(":"):
             raise lines.fail(no, f"expected a ':section' keyword, got {lines.show(toks)}")
-        if key in sections and key != ":documentation":
+        if key in r.sections and key != ":documentation":
             raise lines.fail(
-                no, f"section {lines.show(key)} repeated (first at line {sections[key]})"
+                no, f"section {lines.show(key)} repeated (first at line {r.sections[key]})"
             )
-        sections[key] = no
-        if key in (":version", ":name"):
-            if key == ":name":
-                name = " ".join(toks[1:])
-        elif key == ":units":
-            while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
-                uno, ut = lines.next("a unit")
-                if len(ut) != 2:
-                    raise lines.fail(
-                        uno, f"expected 'mass|length|angle VALUE', got {lines.show(ut)}"
-                    )
-                if ut[0] == "angle":
-                    if ut[1].lower() not in ("deg", "rad"):
-                        raise lines.fail(
-                            uno, f"angle unit must be deg or rad, got {lines.show(ut[1])}"
-                        )
-                    degrees = ut[1].lower() == "deg"
-                elif ut[0] in ("mass", "length"):
-                    v = float(_nums(lines, uno, ut[1:], 1, f"{ut[0]} unit")[0])
-                    if not is_positive(v):
-                        raise lines.fail(uno, f"{ut[0]} unit must be a finite number > 0, got {v}")
-                    if ut[0] == "mass":
-                        mass_unit = v
-                    else:
-                        length_unit = v
-                else:
-                    raise lines.fail(uno, f"unknown unit {lines.show(ut[0])}")
-        elif key == ":documentation":
-            while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
-                lines.next("documentation")
-        elif key == ":root":
-            while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
-                rno, rt = lines.next("a root entry")
-                if rt[0] == "order":
-                    chans = [c.upper() for c in rt[1:]]
-                    bad = [c for c in chans if c not in _ROOT_CH]
-                    if bad or len(set(chans)) != len(chans):
-                        raise lines.fail(rno, f"bad root order {lines.show(rt[1:])}")
-                    root_order = tuple(_ROOT_CH[c] for c in chans)
-                elif rt[0] == "axis":
-                    if len(rt) != 2:
-                        raise lines.fail(
-                            rno, f"root axis needs one order, got {lines.show(rt[1:])}"
-                        )
-                    root_axis_order = _order(lines, rno, rt[1].upper(), "root axis")
-                elif rt[0] == "position":
-                    root_pos = _nums(lines, rno, rt[1:], 3, "root position")
-                elif rt[0] == "orientation":
-                    root_orient = _nums(lines, rno, rt[1:], 3, "root orientation")
-                else:
-                    raise lines.fail(rno, f"unknown root entry {lines.show(rt[0])}")
-        elif key == ":bonedata":
-            while (p := lines.peek()) is not None and not p[1][0].startswith(":"):
-                bno, bt = lines.next("'begin'")
-                if len(raw_bones) + 1 >= limits.max_joints:  # the root is a joint too
-                    raise lines.fail(
-                        bno,
-                        f"more than limits.max_joints = {limits.max_joints} joints (the root "
-                        f"and its bones)",
-                    )
-                if bt != ["begin"]:
-                    raise lines.fail(bno, f"expected 'begin' in :bonedata, got {lines.show(bt)}")
-                fields: dict[str, tuple[int, list[str]]] = {}
-                while True:
-                    fno, ft = lines.next(f"'end' of the bone block opened at line {bno}")
-                    if ft == ["end"]:
-                        break
-                    if ft[0].startswith(":") or ft == ["begin"]:
-                        raise lines.fail(fno, f"bone block opened at line {bno} has no 'end'")
-                    if ft[0] == "limits" or ft[0].startswith("("):
-                        continue  # limits, possibly over several lines: not used
-                    if ft[0] in fields:
-                        raise lines.fail(fno, f"{lines.show(ft[0])} repeated in the bone block")
-                    if len(fields) >= MAX_BONE_FIELDS:
-                        raise lines.fail(fno, f"more than {MAX_BONE_FIELDS} fields in a bone block")
-                    fields[ft[0]] = (fno, ft[1:])
-                raw_bones.append((bno, fields))
-        elif key == ":hierarchy":
-            hno, ht = lines.next("'begin'")
-            if ht != ["begin"]:
-                raise lines.fail(hno, f"expected 'begin' in :hierarchy, got {lines.show(ht)}")
-            while True:
-                hno, ht = lines.next("'end' of :hierarchy")
-                if ht == ["end"]:
-                    break
-                if ht[0].startswith(":"):
-                    raise lines.fail(hno, ":hierarchy has no 'end'")
-                named += len(ht)
-                if named > 2 * limits.max_joints:  # each bone named as a child and a parent
-                    raise lines.fail(
-                        hno, "the :hierarchy names more bones than limits.max_joints allows"
-                    )
-                hier.append((hno, ht))
-        else:
+        r.sections[key] = no
+        read = _ASF_SECTIONS.get(key)
+        if read is None:
             raise lines.fail(no, f"unknown section {lines.show(key)}")
+        read(lines, toks, r)
 
     for req in (":root", ":bonedata", ":hierarchy"):
-        if req not in sections:
+        if req not in r.sections:
             raise lines.fail(None, f"missing {req} section")
-    if root_order is None:
-        raise lines.fail(sections[":root"], "root has no 'order' line")
+    if r.root_order is None:
+        raise lines.fail(r.sections[":root"], "root has no 'order' line")
 
-    bones = _bone_blocks(lines, raw_bones, degrees)
-    children, parent_of = _bone_tree(lines, hier, bones, sections[":hierarchy"])
+    bones = _bone_blocks(lines, r.raw_bones, r.degrees)
+    children, parent_of = _bone_tree(lines, r.hier, bones, r.sections[":hierarchy"])
 
     return AsfSkeleton(
         path=path,
-        name=name,
-        length_unit=length_unit,
-        mass_unit=mass_unit,
-        angle_degrees=degrees,
-        root_order=root_order,
-        root_position=root_pos,
-        root_axis=_axis_rotation(root_orient, root_axis_order, degrees),
+        name=r.name,
+        length_unit=r.length_unit,
+        mass_unit=r.mass_unit,
+        angle_degrees=r.degrees,
+        root_order=r.root_order,
+        root_position=r.root_pos,
+        root_axis=_axis_rotation(r.root_orient, r.root_axis_order, r.degrees),
         bones=bones,
         children=children,
         parent={b: p for b, (p, _) in parent_of.items()},

@@ -72,6 +72,10 @@ class Method:
         terms: further energy terms by name and weight, each one file in :mod:`mcmr.energy`
             registered with :func:`mcmr.energy.terms.register_term` (e.g.
             ``+method.terms.velocity=0.5``: :mod:`mcmr.energy.velocity`); a weight of 0 is off.
+        constraints: further hard constraints by name and value, each one file in
+            :mod:`mcmr.energy` registered with
+            :func:`mcmr.energy.constraints.register_constraint` (e.g.
+            ``+method.constraints.ceiling=2.6``: :mod:`mcmr.energy.ceiling`).
     """
 
     name: str = "db_ws"
@@ -98,6 +102,7 @@ class Method:
     anchor_distance: tuple[float, float] = (0.3, 0.8)
     leg_weight: float = 0.0
     terms: dict[str, float] = field(default_factory=dict)
+    constraints: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.mesh not in (*MESH_KINDS, "none"):
@@ -138,6 +143,10 @@ class Method:
         for key, v in self.terms.items():
             if not (isinstance(v, int | float) and 0 <= v < float("inf")):
                 raise ConfigError(f"method.terms.{key} must be a weight >= 0, got {v!r}")
+        self.constraints = dict(self.constraints)
+        for key, v in self.constraints.items():
+            if not (isinstance(v, int | float) and abs(v) < float("inf")):
+                raise ConfigError(f"method.constraints.{key} must be a finite number, got {v!r}")
 
     @property
     def is_baseline(self) -> bool:

@@ -15,11 +15,12 @@
 
 from mcmr.optimize.api import retarget, scene_extras
 from mcmr.optimize.baseline import scmr_retarget
-from mcmr.optimize.problem import build_problem
+from mcmr.optimize.problem import ProblemInputs, build_problem
 from mcmr.optimize.result import RetargetResult
 from mcmr.optimize.settings import SolverConfig
 
 __all__ = [
+    "ProblemInputs",
     "RetargetResult",
     "SolverConfig",
     "build_problem",

@@ -16,10 +16,10 @@ from mcmr.model.footplants import FootContactSpec, source_contacts
 from mcmr.model.mesh import build_meshes
 from mcmr.model.methods import Method
 from mcmr.optimize.baseline import base_stats, scmr_retarget
-from mcmr.optimize.problem import SceneExtras
+from mcmr.optimize.problem import ProblemInputs, SceneExtras
 from mcmr.optimize.result import RetargetResult
 from mcmr.optimize.settings import SolverConfig
-from mcmr.optimize.strategies import ProblemInputs, solve_scene, solve_windowed
+from mcmr.optimize.strategies import solve_scene, solve_windowed
 
 DECLARED_SLACK = 0.05
 """The declared contact pair is kept on the frames where it is within this (m) of its closest

@@ -12,24 +12,24 @@ are within ``tol``, every constraint is met to ``VIOLATION_TOL`` and the iterate
 from __future__ import annotations
 
 import copy
-import dataclasses
 import logging
 
 import numpy as np
 
 from mcmr.core.errors import DependentRowsError, LinearSolveError, SolverError
-from mcmr.energy.constraints import stack_rows
+from mcmr.energy.constraints import ActiveSet, stack_rows
 from mcmr.energy.operators import linearise_bones, relative_bone_error
 from mcmr.energy.terms import StepContext
 from mcmr.linsolve import make_solver
 from mcmr.linsolve.banded import bone_curvature
 from mcmr.linsolve.base import KKTSolver
 from mcmr.linsolve.frames import independent_rows, row_space_bases
+from mcmr.optimize.auto import may_hand_over, may_take_sqp_steps, resolve_kind
 from mcmr.optimize.merit import MAX_STEPS as MERIT_MAX_STEPS
 from mcmr.optimize.merit import merit_step
 from mcmr.optimize.problem import Problem
 from mcmr.optimize.result import Solution
-from mcmr.optimize.settings import DIVERGENCE_ERR, SolverConfig, resolve_kind
+from mcmr.optimize.settings import DIVERGENCE_ERR, SolverConfig
 
 log = logging.getLogger("mcmr")
 
@@ -38,20 +38,38 @@ VIOLATION_TOL = 1e-4
 (``Constraint.tolerance``; collisions to 1 mm)."""
 
 
-def kkt_residual(problem: Problem, x: np.ndarray, c: np.ndarray, ctx: StepContext) -> float:
+def kkt_residual(
+    problem: Problem,
+    x: np.ndarray,
+    c: np.ndarray,
+    ctx: StepContext,
+    states: list[ActiveSet | None] | None = None,
+) -> float:
     """Relative KKT residual at ``x`` (n, m, 3): the part of the energy gradient Q x - c outside
     the span of the exact gradients of the active constraints (bones, contacts, floor,
-    collisions), frame by frame, over max(|c|, |Q x|)."""
+    collisions; the active sets ``states`` of a solve, which are not changed, or those the
+    iterate alone makes active), frame by frame, over max(|c|, |Q x|)."""
     sc = problem.scene
     n, m = sc.n_frames, sc.n_joints
     xf = x.ravel()
     Qx = problem.Q @ xf
     g = (Qx - c).reshape(n, 3 * m)
-    extra, _ = stack_rows(n, m, [con.rows(x, ctx) for con in problem.constraints])
+    if states is None:
+        states = new_states(problem)
+    blocks = [
+        con.rows(x, ctx, copy.deepcopy(st))
+        for con, st in zip(problem.constraints, states, strict=True)
+    ]
+    extra, _ = stack_rows(n, m, blocks)
     lin = linearise_bones(x, sc.bones, ctx.lengths)
     Y = row_space_bases(lin, independent_rows(lin, extra)[0])
     r = g - np.einsum("nij,nj->ni", Y, np.einsum("nij,ni->nj", Y, g))
     return float(np.linalg.norm(r) / max(np.linalg.norm(c), np.linalg.norm(Qx), 1e-300))
+
+
+def new_states(problem: Problem) -> list[ActiveSet | None]:
+    """Each constraint's state at the start of a solve (the inequalities' empty active sets)."""
+    return [con.new_state() for con in problem.constraints]
 
 
 def _backtrack(x, xn, err, prev, bones, lengths, min_step: float = 1.0 / 16):
@@ -75,22 +93,22 @@ def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
     """Run the morph steps on one connected problem. With ``solver.kind=auto`` the schur
     solver runs, and where it cannot solve a linearisation (an energy that does not pin every
     motion alone, dependent rows, conjugate gradients that do not converge) the exact banded
-    solver starts the problem again from its initial state (constraints' active sets
-    included), if ``cfg.fallback`` allows it; the result names the solver that produced it."""
+    solver starts the problem again from its initial state (new active sets: the constraints
+    themselves hold none), if ``cfg.fallback`` allows it; the result names the solver that
+    produced it."""
     kind = resolve_kind(cfg.kind)
     if cfg.kind != "auto":
         return _morph(problem, cfg, kind)
-    fresh = copy.deepcopy(problem.constraints)  # the active sets before the first attempt
     try:
         return _morph(problem, cfg, kind)
     except LinearSolveError as e:
-        if not cfg.fallback:
+        if not may_hand_over(cfg):
             raise LinearSolveError(
                 f"{e}; the banded solver could take over but would need more memory than "
                 "limits.memory_gb (set solver.window, or raise limits.memory_gb)"
             ) from None
         log.warning("solver.kind=auto: %s; solving with the banded solver instead", e)
-        return _morph(dataclasses.replace(problem, constraints=fresh), cfg, "banded")
+        return _morph(problem, cfg, "banded")
 
 
 def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
@@ -99,6 +117,7 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
     linear = make_solver(kind, cfg.preconditioner)
     linear.prepare(problem.Q, n, m)
     x = sc.positions.copy()
+    states = new_states(problem)
     iters, err, rows = 0, float("inf"), 0
     step_errors = np.zeros(cfg.morph_steps)
     sqp, lam_bones, final_iters = None, None, 0
@@ -112,7 +131,9 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
         # a step's first linearisation must not leave the bones worse than not moving at all
         start = float(relative_bone_error(x, sc.bones, ctx.lengths).max())
         for _ in range(budget):
-            blocks = [con.rows(x, ctx) for con in problem.constraints]
+            blocks = [
+                con.rows(x, ctx, st) for con, st in zip(problem.constraints, states, strict=True)
+            ]
             extra, where = stack_rows(n, m, blocks)
             lin = linearise_bones(x, sc.bones, ctx.lengths)
             kept, keep = extra, extra.mask()
@@ -121,7 +142,7 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
             rtol = _inner_rtol(cfg, ctx.last, prev)
             after = problem.curvature_after
             curv = None
-            sqp_ok = cfg.fallback or kind == "banded"  # banded fits limits.memory_gb
+            sqp_ok = may_take_sqp_steps(cfg, kind)  # banded fits limits.memory_gb
             if (
                 ctx.last and sqp_ok and after is not None and final_iters >= after
                 and lam_bones is not None
@@ -153,8 +174,8 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
             lam = np.zeros(keep.shape)
             f, e = np.nonzero(keep)
             lam[f, e] = sol.lam_extra[f, np.cumsum(keep, axis=1)[f, e] - 1]
-            for con, (f, e) in zip(problem.constraints, where, strict=True):
-                con.release(lam[f, e])
+            for con, st, (f, e) in zip(problem.constraints, states, where, strict=True):
+                con.release(lam[f, e], st)
             rows = extra.total
             xn = sol.x.reshape(n, m, 3)
             iters += 1
@@ -176,21 +197,28 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
                 )
             if ctx.last and err < cfg.tol:  # then the stationarity test
                 viol = _violation(problem, x, ctx)
-                kkt = kkt_residual(problem, x, c, ctx) if _feasible(problem, x, ctx) else None
+                feasible = _feasible(problem, x, ctx)
+                kkt = kkt_residual(problem, x, c, ctx, states) if feasible else None
                 if kkt is not None and kkt < cfg.kkt_tol:
                     return _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp)
         step_errors[s - 1] = err
     viol = _violation(problem, x, ctx)
-    kkt = kkt_residual(problem, x, c, ctx)
+    kkt = kkt_residual(problem, x, c, ctx, states)
     name = linear.name + ("+sqp" if sqp is not None else "")
     return Solution(
         x=x, iterations=iters, bone_err=err, kkt=kkt, violation=viol, step_errors=step_errors,
         active_rows=rows, solver=name, linear_iterations=_linear_iterations(linear),
-        feasible=_feasible(problem, x, ctx), diagnosis=diagnose(problem, x, ctx),
+        feasible=_feasible(problem, x, ctx), diagnosis=diagnose(problem, x, ctx, states),
     )  # fmt: skip
 
 
-def diagnose(problem: Problem, x: np.ndarray, ctx: StepContext, most: int = 6) -> str:
+def diagnose(
+    problem: Problem,
+    x: np.ndarray,
+    ctx: StepContext,
+    states: list[ActiveSet | None] | None = None,
+    most: int = 6,
+) -> str:
     """In words, why a final step did not converge: the constraints violated (by how much, at
     which frames) and, at the frame with the worst bone, what holds it there."""
     sc = problem.scene
@@ -206,7 +234,13 @@ def diagnose(problem: Problem, x: np.ndarray, ctx: StepContext, most: int = 6) -
             )
     err = relative_bone_error(x, sc.bones, ctx.lengths)
     f, b = np.unravel_index(int(np.argmax(err)), err.shape)
-    held = [d for con in problem.constraints for d in con.describe(int(f), sc, ctx)]
+    if states is None:
+        states = new_states(problem)
+    held = [
+        d
+        for con, st in zip(problem.constraints, states, strict=True)
+        for d in con.describe(int(f), sc, ctx, st)
+    ]
     bone = f"{sc.characters[sc.bone_character[b]].name}/{sc.joint_names[sc.bones[b, 0]]}"
     text = f"at frame {f}, where bone {bone} is {err[f, b]:.2g} off, "
     if held:

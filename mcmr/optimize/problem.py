@@ -6,7 +6,9 @@ What a method switches on decides which terms and constraints are in the lists; 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -18,6 +20,7 @@ from mcmr.energy.constraints import (
     ContactConstraint,
     FloorConstraint,
     LiftConstraint,
+    plugin_constraint,
 )
 from mcmr.energy.operators import assemble
 from mcmr.energy.structure import check_structure
@@ -37,6 +40,7 @@ from mcmr.energy.terms import (
 from mcmr.model.mesh import InteractionMeshes
 from mcmr.model.methods import Method
 from mcmr.model.targets import height_scales, root_targets
+from mcmr.optimize.groups import frame_range, subproblem
 from mcmr.optimize.settings import SolverConfig
 
 
@@ -81,6 +85,61 @@ class SceneExtras:
             pairs,
             legs,
         )
+
+
+@dataclass(frozen=True)
+class ProblemInputs:
+    """Everything one retargeting problem is built from, sliced as one for groups of
+    characters and temporal windows (:meth:`select`).
+
+    Attributes:
+        scene: the source scene. meshes: its interaction meshes (one per frame).
+        lengths: (B,) target bone lengths, metres. S: (m, 3) stiffness weights.
+        method, cfg: the method and the solver settings. floor_height: metres.
+        extras: per-scene inputs of mcmr's own parts (:class:`SceneExtras`).
+    """
+
+    scene: Scene
+    meshes: InteractionMeshes
+    lengths: np.ndarray
+    S: np.ndarray
+    method: Method
+    cfg: SolverConfig
+    floor_height: float
+    extras: SceneExtras = field(default_factory=SceneExtras)
+
+    def select(
+        self, frames: slice = slice(None), characters: np.ndarray | None = None
+    ) -> tuple[ProblemInputs, np.ndarray]:
+        """The inputs of frames ``frames`` (a slice) and of the characters ``characters``
+        (indices; None: all), and the stacked joint indices they keep."""
+        scene, meshes, lengths, S, extras = (
+            self.scene,
+            self.meshes,
+            self.lengths,
+            self.S,
+            self.extras,
+        )
+        joints = np.arange(scene.n_joints)
+        if frames != slice(None):
+            start, stop, _ = frames.indices(scene.n_frames)
+            scene = frame_range(scene, start, stop)
+            meshes = InteractionMeshes(meshes.kind, meshes.edges[frames], meshes.n_joints)
+            extras = extras.select(frames, joints, slice(None))
+        if characters is not None:
+            scene, joints, bones, meshes = subproblem(scene, meshes, characters)
+            lengths, S = lengths[bones], S[joints]
+            extras = extras.select(slice(None), joints, bones)
+        return (
+            dataclasses.replace(
+                self, scene=scene, meshes=meshes, lengths=lengths, S=S, extras=extras
+            ),
+            joints,
+        )
+
+    def build(self) -> Problem:
+        """The problem's terms, constraints and Hessian (:func:`build_problem`)."""
+        return build_problem(self)
 
 
 @dataclass
@@ -129,64 +188,127 @@ def couples_characters(method: Method, extras: SceneExtras, n_characters: int) -
     the mesh (source contacts, collisions): such a scene is not split into groups. Decided
     from the switches, without building the problem."""
     interaction = _interaction_on(method, extras) and method.interaction_weight > 0
+    plugins = [plugin_term(k) for k, w in method.terms.items() if w > 0]
+    plugins += [plugin_constraint(k) for k in method.constraints]
     return n_characters > 1 and (
         (interaction and InteractionTerm.couples_characters)
         or (_collisions_on(method, extras, n_characters) and CollisionConstraint.couples_characters)
+        or any(cls.couples_characters for cls in plugins)
     )
 
 
-def build_problem(
-    scene: Scene,
-    meshes: InteractionMeshes,
-    lengths: np.ndarray,
-    S: np.ndarray,
-    method: Method,
-    cfg: SolverConfig,
-    floor_height: float,
-    extras: SceneExtras | None = None,
-) -> Problem:
-    """The terms and constraints ``method`` switches on, for ``scene`` with stiffness S (m, 3)."""
-    extras = extras or SceneExtras()
-    mode = method.laplacian if method.laplacian != "paper" else cfg.laplacian_target
-    dt = 1.0 / scene.fps if cfg.acceleration_units == "per_second2" else None
-    terms: list[Term] = [
-        LaplacianTerm(scene, meshes, S, mode, method.cross_scale),
-        AccelerationTerm(scene, cfg.w_acc, cfg.acceleration == "relative", dt),
-        PinTerm(scene, cfg.pin_weight if method.pin_weight is None else method.pin_weight),
-    ]
-    constraints: list[Constraint] = []
-    planted = extras.planted if method.contacts else None
-    if planted is not None and planted.any():
-        joints = np.flatnonzero(planted.any(axis=0))
-        if method.slide_weight > 0:
-            w = slide_weights(
-                method.slide_weight, scene.character[joints], height_scales(scene, lengths)
-            )
-            terms.append(SlideTerm(scene, joints, planted[:, joints], w, floor_height))
-        constraints.append(ContactConstraint(scene, planted, floor_height))
-    if method.anchor_weight > 0 and scene.n_characters > 1:
-        final = height_scales(scene, lengths)
-        if np.isclose(final, 1.0).any():
-            terms.append(AnchorTerm(scene, final, method.anchor_weight, *method.anchor_distance))
-    if _interaction_on(method, extras) and method.interaction_weight > 0:
-        terms.append(InteractionTerm(scene, extras.contact_pairs, method.interaction_weight))
-    if method.leg_weight > 0 and extras.legs is not None and len(extras.legs):
-        terms.append(LegTerm(scene, extras.legs, method.leg_weight))
-    if method.floor:
-        constraints.append(FloorConstraint(scene.n_frames, scene.n_joints, floor_height, planted))
-    if method.lift:
-        constraints.append(
-            LiftConstraint(scene, floor_height, method.lift_margin, planted, method.lift_height)
-        )
-    if _collisions_on(method, extras, scene.n_characters):
-        constraints.append(CollisionConstraint(scene, extras.radius, method.touch))
-    for key, weight in method.terms.items():  # plug-in terms, one file each (mcmr.energy)
-        if weight > 0:
-            terms.append(plugin_term(key)(scene, float(weight)))
+def _laplacian(p: ProblemInputs) -> Term:
+    mode = p.method.laplacian if p.method.laplacian != "paper" else p.cfg.laplacian_target
+    return LaplacianTerm(p.scene, p.meshes, p.S, mode, p.method.cross_scale)
+
+
+def _acceleration(p: ProblemInputs) -> Term:
+    dt = 1.0 / p.scene.fps if p.cfg.acceleration_units == "per_second2" else None
+    return AccelerationTerm(p.scene, p.cfg.w_acc, p.cfg.acceleration == "relative", dt)
+
+
+def _pin(p: ProblemInputs) -> Term:
+    weight = p.cfg.pin_weight if p.method.pin_weight is None else p.method.pin_weight
+    return PinTerm(p.scene, weight)
+
+
+def _planted(p: ProblemInputs) -> np.ndarray | None:
+    planted = p.extras.planted if p.method.contacts else None
+    return planted if planted is not None and planted.any() else None
+
+
+def _slide(p: ProblemInputs) -> Term | None:
+    planted = _planted(p)
+    if planted is None or p.method.slide_weight <= 0:
+        return None
+    joints = np.flatnonzero(planted.any(axis=0))
+    final = height_scales(p.scene, p.lengths)
+    w = slide_weights(p.method.slide_weight, p.scene.character[joints], final)
+    return SlideTerm(p.scene, joints, planted[:, joints], w, p.floor_height)
+
+
+def _anchor(p: ProblemInputs) -> Term | None:
+    if p.method.anchor_weight <= 0 or p.scene.n_characters < 2:
+        return None
+    final = height_scales(p.scene, p.lengths)
+    if not np.isclose(final, 1.0).any():
+        return None
+    return AnchorTerm(p.scene, final, p.method.anchor_weight, *p.method.anchor_distance)
+
+
+def _interaction(p: ProblemInputs) -> Term | None:
+    if not (_interaction_on(p.method, p.extras) and p.method.interaction_weight > 0):
+        return None
+    return InteractionTerm(p.scene, p.extras.contact_pairs, p.method.interaction_weight)
+
+
+def _legs(p: ProblemInputs) -> Term | None:
+    legs = p.extras.legs
+    if p.method.leg_weight <= 0 or legs is None or not len(legs):
+        return None
+    return LegTerm(p.scene, legs, p.method.leg_weight)
+
+
+def _contacts(p: ProblemInputs) -> Constraint | None:
+    planted = _planted(p)
+    return None if planted is None else ContactConstraint(p.scene, planted, p.floor_height)
+
+
+def _floor(p: ProblemInputs) -> Constraint | None:
+    if not p.method.floor:
+        return None
+    sc = p.scene
+    return FloorConstraint(sc.n_frames, sc.n_joints, p.floor_height, _planted(p))
+
+
+def _lift(p: ProblemInputs) -> Constraint | None:
+    if not p.method.lift:
+        return None
+    m = p.method
+    return LiftConstraint(p.scene, p.floor_height, m.lift_margin, _planted(p), m.lift_height)
+
+
+def _collisions(p: ProblemInputs) -> Constraint | None:
+    if not _collisions_on(p.method, p.extras, p.scene.n_characters):
+        return None
+    return CollisionConstraint(p.scene, p.extras.radius, p.method.touch)
+
+
+def _plugins(p: ProblemInputs) -> list[Term]:
+    """The plug-in terms a method names (``method.terms``; one file each in mcmr.energy)."""
+    return [plugin_term(k)(p.scene, float(w)) for k, w in p.method.terms.items() if w > 0]
+
+
+def _plugin_constraints(p: ProblemInputs) -> list[Constraint]:
+    """The plug-in constraints a method names (``method.constraints``; one file each)."""
+    return [plugin_constraint(k)(p.scene, float(v)) for k, v in p.method.constraints.items()]
+
+
+BUILT_IN_TERMS: tuple[Callable[[ProblemInputs], Term | None], ...] = (
+    _laplacian, _acceleration, _pin, _slide, _anchor, _interaction, _legs,
+)  # fmt: skip
+"""The built-in energy terms, each a function of the problem's inputs that returns the term or
+None where the method (or the scene) does not switch it on. The order is the order in which
+the Hessian is summed (kept, so that results stay bit-identical); plug-in terms follow."""
+
+BUILT_IN_CONSTRAINTS: tuple[Callable[[ProblemInputs], Constraint | None], ...] = (
+    _contacts, _floor, _lift, _collisions,
+)  # fmt: skip
+"""The built-in hard constraints, as :data:`BUILT_IN_TERMS`."""
+
+
+def build_problem(inputs: ProblemInputs) -> Problem:
+    """The terms and constraints ``inputs.method`` switches on, in lists the optimiser never
+    names one by one, and the Hessian summed once."""
+    built = [make(inputs) for make in BUILT_IN_TERMS]
+    terms: list[Term] = [t for t in built if t is not None] + _plugins(inputs)
+    constraints = [c for c in (make(inputs) for make in BUILT_IN_CONSTRAINTS) if c is not None]
+    constraints += _plugin_constraints(inputs)
     for t in terms:  # what the linear solvers can take, refused here naming the term
-        check_structure(t.name, t.structure, t.quad.A, scene.n_joints)
+        check_structure(t.name, t.structure, t.quad.A, inputs.scene.n_joints)
     Q, _ = assemble([t.quad for t in terms])
+    m = inputs.method
     return Problem(
-        scene, np.asarray(lengths, float), terms, constraints, Q, floor_height,
-        method.curvature_after, method.merit,
+        inputs.scene, np.asarray(inputs.lengths, float), terms, constraints, Q,
+        inputs.floor_height, m.curvature_after, m.merit,
     )  # fmt: skip

@@ -19,13 +19,6 @@ SOLVER_KINDS = ("auto", "banded", "reference", "schur")
 PRECONDITIONERS = ("pairs", "frame")
 
 
-def resolve_kind(kind: str) -> str:
-    """The linear solver ``solver.kind`` names; 'auto' is 'schur' (the fastest on every
-    method measured, docs/performance.md), with the banded solver taking over where schur
-    cannot solve (:func:`mcmr.optimize.optimizer.solve_problem`)."""
-    return "schur" if kind == "auto" else kind
-
-
 @dataclass
 class SolverConfig:
     """Solver settings (values come from ``conf/solver/*.yaml``).

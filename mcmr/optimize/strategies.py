@@ -2,79 +2,14 @@
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
-
 import numpy as np
 
 from mcmr.body.kinematics import set_bone_lengths
-from mcmr.core.scene import Scene
 from mcmr.energy.operators import relative_bone_error
-from mcmr.model.mesh import InteractionMeshes
-from mcmr.model.methods import Method
-from mcmr.optimize.groups import character_groups, frame_range, subproblem
+from mcmr.optimize.groups import character_groups
 from mcmr.optimize.optimizer import solve_problem
-from mcmr.optimize.problem import Problem, SceneExtras, build_problem, couples_characters
+from mcmr.optimize.problem import ProblemInputs, couples_characters
 from mcmr.optimize.result import Solution
-from mcmr.optimize.settings import SolverConfig
-
-
-@dataclass(frozen=True)
-class ProblemInputs:
-    """Everything one retargeting problem is built from, sliced as one for groups of
-    characters and temporal windows (:meth:`select`).
-
-    Attributes:
-        scene: the source scene. meshes: its interaction meshes (one per frame).
-        lengths: (B,) target bone lengths, metres. S: (m, 3) stiffness weights.
-        method, cfg: the method and the solver settings. floor_height: metres.
-        extras: per-scene inputs of mcmr's own parts (:class:`SceneExtras`).
-    """
-
-    scene: Scene
-    meshes: InteractionMeshes
-    lengths: np.ndarray
-    S: np.ndarray
-    method: Method
-    cfg: SolverConfig
-    floor_height: float
-    extras: SceneExtras
-
-    def select(
-        self, frames: slice = slice(None), characters: np.ndarray | None = None
-    ) -> tuple[ProblemInputs, np.ndarray]:
-        """The inputs of frames ``frames`` (a slice) and of the characters ``characters``
-        (indices; None: all), and the stacked joint indices they keep."""
-        scene, meshes, lengths, S, extras = (
-            self.scene,
-            self.meshes,
-            self.lengths,
-            self.S,
-            self.extras,
-        )
-        joints = np.arange(scene.n_joints)
-        if frames != slice(None):
-            start, stop, _ = frames.indices(scene.n_frames)
-            scene = frame_range(scene, start, stop)
-            meshes = InteractionMeshes(meshes.kind, meshes.edges[frames], meshes.n_joints)
-            extras = extras.select(frames, joints, slice(None))
-        if characters is not None:
-            scene, joints, bones, meshes = subproblem(scene, meshes, characters)
-            lengths, S = lengths[bones], S[joints]
-            extras = extras.select(slice(None), joints, bones)
-        return (
-            dataclasses.replace(
-                self, scene=scene, meshes=meshes, lengths=lengths, S=S, extras=extras
-            ),
-            joints,
-        )
-
-    def build(self) -> Problem:
-        """The problem's terms, constraints and Hessian (:func:`build_problem`)."""
-        return build_problem(
-            self.scene, self.meshes, self.lengths, self.S, self.method, self.cfg,
-            self.floor_height, self.extras,
-        )  # fmt: skip
 
 
 def solve_scene(inputs: ProblemInputs) -> Solution:
