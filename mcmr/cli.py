@@ -108,6 +108,7 @@ def _sequence(args: list[str]) -> int:
 
 
 def _report(args: list[str]) -> int:
+    from mcmr.experiments.progress import log_to_stderr
     from mcmr.report.build import write_report
 
     p = argparse.ArgumentParser(prog="mcmr report", description="Tables and figures of sweeps.")
@@ -115,6 +116,7 @@ def _report(args: list[str]) -> int:
     p.add_argument("--out", type=Path, help="output directory (default: SWEEP_DIR/report)")
     ns = p.parse_args(args)
     out = ns.out or ns.sweep_dirs[0] / "report"
+    log_to_stderr()
     res = write_report(ns.sweep_dirs, out, " ".join(["mcmr report", *args]))
     counts = ", ".join(f"{v} {k}" for k, v in res["jobs"].items())
     print(f"mcmr report: {counts}; {len(res['files'])} files in {out}")
@@ -132,6 +134,7 @@ def _experiments(text: str) -> list[str]:
 
 
 def _reproduce(args: list[str]) -> int:
+    from mcmr.experiments.progress import log_to_stderr
     from mcmr.reproduce import EXPERIMENTS, reproduce
 
     p = argparse.ArgumentParser(
@@ -150,6 +153,7 @@ def _reproduce(args: list[str]) -> int:
     )
     p.add_argument("overrides", nargs="*", help="Hydra overrides appended to every experiment")
     ns = p.parse_args(args)
+    log_to_stderr()  # progress lines (a bar on a terminal): mcmr.experiments.progress
     res = reproduce(
         ns.out, ns.work, ns.overrides, ns.only, ns.fresh, " ".join(["mcmr reproduce", *args])
     )

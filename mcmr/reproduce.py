@@ -8,6 +8,7 @@ claims summary to ``OUT_DIR/summary.md``.
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 
@@ -21,6 +22,8 @@ from mcmr.report.build import jobs_blas_of, write_report
 from mcmr.report.stress import per_variant, stress_claim, stress_table
 from mcmr.report.summary import acceptance_table, claims, motion_claims, summary_markdown
 from mcmr.report.tables import table_1a, table_1b, table_1c, to_markdown
+
+log = logging.getLogger("mcmr")
 
 EXPERIMENTS = (
     "paper_table1", "scale_sweep", "neighbor_sweep", "frames_sweep", "motion_quality", "stress",
@@ -59,7 +62,9 @@ def _reproduce(
 ) -> dict:
     t0 = time.perf_counter()
     done = {}
-    for exp in experiments:
+    for k, exp in enumerate(experiments, 1):
+        log.info("mcmr reproduce: experiment %d/%d (%s), %.0f s", k, len(experiments), exp,
+                 time.perf_counter() - t0)  # fmt: skip
         s = run_sweep([f"experiment={exp}", *extra_overrides], work / exp, not fresh, exp)
         for extra in COMPANIONS.get(exp, ()):
             t = run_sweep([f"experiment={extra}", *extra_overrides], work / extra, not fresh, extra)
@@ -68,8 +73,10 @@ def _reproduce(
         done[exp] = s
     elapsed_runs = time.perf_counter() - t0
     reports = {}
-    for exp in experiments:
+    for k, exp in enumerate(experiments, 1):
         dirs = [work / exp, *(work / e for e in COMPANIONS.get(exp, ()))]
+        log.info("mcmr reproduce: report %d/%d (%s), %.0f s", k, len(experiments), exp,
+                 time.perf_counter() - t0)  # fmt: skip
         reports[exp] = write_report(dirs, out / exp, command)
     frames = pd.concat([reports[e]["frame"] for e in experiments], ignore_index=True)
     prov = provenance(command, jobs_blas_of(frames))

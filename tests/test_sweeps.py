@@ -44,6 +44,10 @@ def test_sweep_failing_job_recorded_and_others_done(basic_sweep):
     root, r = basic_sweep
     assert r.returncode == 1  # one job failed: the sweep says so...
     assert "2 ok, 2 failed" in r.stderr
+    # progress in the log (stderr is no terminal here): which job, how far, elapsed, ETA
+    log = r.stdout + r.stderr  # Hydra logs to stdout
+    assert "sweep: 4 jobs" in log
+    assert "sweep: 4/4 jobs (100%)" in log and "ETA 0 s; last: method=scmr" in log, log
     st = _statuses(root)
     assert sorted(st) == [0, 1, 2, 3]  # ...but every job ran
     assert [st[i]["status"] for i in range(4)] == ["ok", "failed", "ok", "failed"]
@@ -107,6 +111,12 @@ def test_reproduce_tiny_end_to_end_resumes_and_is_deterministic(data_dir, tmp_pa
     out, work = tmp_path / "res", tmp_path / "work"
     r = mcmr(*args, "--out", str(out), "--work", str(work), env=env)
     assert r.returncode == 0, r.stderr
+    # logged (no terminal): a line per experiment and per tenth of its jobs, with an ETA
+    assert "mcmr reproduce: experiment 1/1 (paper_table1)" in r.stderr
+    assert "paper_table1: 3 jobs" in r.stderr and "mcmr reproduce: report 1/1" in r.stderr
+    for k in (1, 2, 3):
+        assert f"paper_table1: {k}/3 jobs ({100 * k / 3:.0f}%" in r.stderr, r.stderr
+    assert "ETA 0 s; last: " in r.stderr
     summary = (out / "summary.md").read_text()
     assert "| claim | paper | this run | verdict |" in summary
     assert summary.count("**") >= 12  # six claims, each with a bold verdict

@@ -19,6 +19,10 @@ from omegaconf import DictConfig
 
 from mcmr.runs.jobdir import STATUS_JSON, read_status
 
+_PROGRESS: list = []
+"""This process's multirun progress (:class:`mcmr.experiments.progress.Progress`), if its jobs
+run here (the basic launcher); other launchers' workers have none."""
+
 _HELD = ExitStack()
 """The sweep lock of this process's multirun; module state, not the callback's, since launchers
 pickle the callback to send it to their workers (a lock cannot be pickled)."""
@@ -43,10 +47,34 @@ class SweepOutcome(Callback):
         except BusyError as e:  # SystemExit: Hydra prints a traceback for an Exception
             print(f"mcmr run: error: {e}", file=sys.stderr)
             raise SystemExit(1) from None
+        _PROGRESS.clear()
+        try:
+            from omegaconf import OmegaConf
+
+            from mcmr.experiments.progress import Progress
+            from mcmr.experiments.sweep import _expand
+
+            params = config.hydra.sweeper.get("params")
+            params = OmegaConf.to_container(params) if params is not None else {}
+            total = len(_expand(dict(params), list(config.hydra.overrides.task)))
+            name = config.get("experiment_name") or "sweep"
+            _PROGRESS.append(Progress(total, str(name)).__enter__())
+        except Exception:  # progress is never a reason for a sweep to fail
+            _PROGRESS.clear()
+
+    def on_job_end(self, config: DictConfig, job_return: Any, **kwargs: Any) -> None:
+        if _PROGRESS:
+            try:
+                task = [o for o in config.hydra.overrides.task if "experiment=" not in o]
+                _PROGRESS[0].step(" ".join(task))
+            except Exception:  # progress is never a reason for a sweep to fail
+                _PROGRESS.clear()
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         try:
             counts = sweep_counts(config.hydra.sweep.dir)
+            if _PROGRESS:
+                _PROGRESS.pop().__exit__(None, None, None)  # never raises
         finally:
             _HELD.close()
         print(

@@ -26,7 +26,7 @@ from mcmr.experiments.compose import conf_dir, user_conf_dir
 from mcmr.experiments.config import is_safe_name
 from mcmr.io.atomic import atomic_write_text
 
-SUFFIXES = (".bvh", ".amc")
+SUFFIXES = (".bvh", ".amc", ".npz")
 
 
 def add_sequence(

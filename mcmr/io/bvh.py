@@ -48,6 +48,7 @@ class BvhData:
     is_end_site: np.ndarray
     frame_time: float
     frames: np.ndarray
+    has_rotations = True
 
     @property
     def fps(self) -> float:

@@ -23,13 +23,16 @@ from mcmr.core.limits import Limits
 
 class MotionData(Protocol):
     """What a reader returns. ``names``/``parents``/``offsets``/``is_end_site``: the file's
-    joint tree, parents first (offsets in file units); ``fps``: its frame rate."""
+    joint tree, parents first (offsets in file units); ``fps``: its frame rate;
+    ``has_rotations``: False where the file holds positions only (the exports then choose the
+    minimal rotation for each bone: no twist)."""
 
     path: str
     names: tuple[str, ...]
     parents: np.ndarray
     offsets: np.ndarray
     is_end_site: np.ndarray
+    has_rotations: bool
 
     @property
     def fps(self) -> float: ...

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,8 @@ from mcmr.io.export import write_bvh, write_positions_csv
 from mcmr.io.motion_file import SourceFrames, source_frames
 from mcmr.model.repeat import ping_pong_indices
 from mcmr.runs.jobdir import OUTPUT_NPZ, RUN_CONFIG, read_outputs
+
+log = logging.getLogger("mcmr")
 
 
 def load_run(run_dir: str | Path, data_dir: str | None = None) -> tuple[RunConfig, dict]:
@@ -36,6 +39,12 @@ def character_sources(run: RunConfig, z: dict) -> list[SourceFrames]:
     for c, ch in enumerate(run.sequence.characters):
         own, data = read_character(ch, opts, run.data_dir)
         src = source_frames(data, own, character_selection(data, own, run.skeleton))
+        if not data.has_rotations:
+            log.warning(
+                "%s: %s holds joint positions only: each exported bone's rotation is the "
+                "minimal rotation from its rest direction (no twist about the bone)",
+                ch.name, data.path,
+            )  # fmt: skip
         if ch.offset is not None:  # placed beside the others, as the job loaded it
             from mcmr.core.motion import Motion
 

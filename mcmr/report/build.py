@@ -184,6 +184,7 @@ def write_report(
     """
     dirs = [Path(d) for d in sweep_dirs]
     df = load_jobs(dirs)  # first: a bad sweep directory fails before anything is written
+    log.info("report %s: %d jobs from %s", out_dir, len(df), ", ".join(map(str, dirs)))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     prov = provenance(command, jobs_blas_of(df))
@@ -216,8 +217,10 @@ def write_report(
         f"{prov['command']} | commit {prov['commit'][:12]} | {prov['date']} | {prov['machine']}"
         f" | BLAS {prov['jobs_blas_threads']}"
     )
+    log.info("report %s: tables written; figures", out_dir)
     figs = write_figures(df, out, footer)
     files += figs
+    log.info("report %s: %d figures written; 3D pages", out_dir, len(figs))
     views = write_views(df, out, footer)
     files += views
     counts = status_counts(df)
