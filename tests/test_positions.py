@@ -113,6 +113,21 @@ def test_not_an_npz_is_refused(tmp_path):
         _read(p)
 
 
+def _added_pair(data_dir, tmp_path, name):
+    """The high_five pair as positions files, added as sequence ``name`` (the documented route:
+    ``mcmr sequence add``); returns the environment that finds it."""
+    from helpers import mcmr
+
+    (tmp_path / "pos").mkdir()
+    for f in ("20_11", "21_11"):
+        _positions_of(f"{data_dir}/cmu_cgspeed_mb2010/{f}.bvh", tmp_path / "pos" / f"{f}.npz")
+    env = {"MCMR_DATA_DIR": str(tmp_path), "MCMR_CONF_DIR": str(tmp_path / "conf")}
+    r = mcmr("sequence", "add", name, "pos/20_11.npz", "pos/21_11.npz", "--unit", "0.056444",
+             "--fps", "60", "--drop-first-frame", env=env)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    return env
+
+
 @pytest.mark.realdata
 def test_sequence_add_and_run_take_positions_files(data_dir, tmp_path):
     """The documented route for a positions capture: ``mcmr sequence add`` then ``mcmr run``."""
@@ -120,13 +135,7 @@ def test_sequence_add_and_run_take_positions_files(data_dir, tmp_path):
 
     from helpers import mcmr
 
-    (tmp_path / "pos").mkdir()
-    for name in ("20_11", "21_11"):
-        _positions_of(f"{data_dir}/cmu_cgspeed_mb2010/{name}.bvh", tmp_path / "pos" / f"{name}.npz")
-    env = {"MCMR_DATA_DIR": str(tmp_path), "MCMR_CONF_DIR": str(tmp_path / "conf")}
-    r = mcmr("sequence", "add", "pos_pair", "pos/20_11.npz", "pos/21_11.npz", "--unit", "0.056444",
-             "--fps", "60", "--drop-first-frame", env=env)  # fmt: skip
-    assert r.returncode == 0, r.stderr
+    env = _added_pair(data_dir, tmp_path, "pos_pair")
     out = tmp_path / "run"
     r = mcmr("run", "sequence=pos_pair", "method=mcmr", "sequence.stop=40", f"hydra.run.dir={out}",
              env=env)  # fmt: skip
@@ -141,13 +150,7 @@ def test_the_bvh_export_of_a_positions_run_says_it_chose_the_twist(data_dir, tmp
     says so, and the written BVH's forward kinematics is the retargeted motion."""
     from helpers import mcmr
 
-    (tmp_path / "pos").mkdir()
-    for name in ("20_11", "21_11"):
-        _positions_of(f"{data_dir}/cmu_cgspeed_mb2010/{name}.bvh", tmp_path / "pos" / f"{name}.npz")
-    env = {"MCMR_DATA_DIR": str(tmp_path), "MCMR_CONF_DIR": str(tmp_path / "conf")}
-    r = mcmr("sequence", "add", "pp", "pos/20_11.npz", "pos/21_11.npz", "--unit", "0.056444",
-             "--fps", "60", "--drop-first-frame", env=env)  # fmt: skip
-    assert r.returncode == 0, r.stderr
+    env = _added_pair(data_dir, tmp_path, "pp")
     out = tmp_path / "run"
     r = mcmr("run", "sequence=pp", "method=mcmr", "target.scales=[2.0,1.0]", "sequence.stop=60",
              f"hydra.run.dir={out}", env=env)  # fmt: skip

@@ -27,7 +27,7 @@ from mcmr.body.geometry import segment_closest
 from mcmr.core.conventions import UP_AXIS
 from mcmr.core.scene import Scene
 from mcmr.energy.operators import FrameRows
-from mcmr.energy.terms import StepContext, import_plugins, planted_height
+from mcmr.energy.terms import StepContext, import_plugins, planted_height, registrar
 
 PLUGIN_CONSTRAINTS: dict[str, type[Constraint]] = {}
 """Hard constraints a method switches on by name (``method.constraints: {name: value}``), each
@@ -35,16 +35,9 @@ built as ``cls(scene, value)``; filled by :func:`register_constraint` in the mod
 :mod:`mcmr.energy` (worked example: :mod:`mcmr.energy.ceiling`)."""
 
 
-def register_constraint(key: str):
-    """Class decorator: the constraint ``method.constraints.<key>`` switches on."""
-
-    def add(cls: type[Constraint]) -> type[Constraint]:
-        if PLUGIN_CONSTRAINTS.get(key, cls) is not cls:
-            raise ValueError(f"constraint {key!r} is registered twice")
-        PLUGIN_CONSTRAINTS[key] = cls
-        return cls
-
-    return add
+register_constraint = registrar(PLUGIN_CONSTRAINTS, "constraint")
+"""Class decorator: ``@register_constraint(key)``, the constraint ``method.constraints.<key>``
+switches on (one file per constraint)."""
 
 
 def plugin_constraint(key: str) -> type[Constraint]:

@@ -31,16 +31,25 @@ PLUGIN_TERMS: dict[str, type[Term]] = {}
 ``cls(scene, weight)``; filled by :func:`register_term` in the modules of :mod:`mcmr.energy`."""
 
 
-def register_term(key: str):
-    """Class decorator: the term ``method.terms.<key>`` switches on (one file per term)."""
+def registrar(registry: dict, what: str):
+    """A class decorator factory filling ``registry`` (``what``: for the error on a key
+    registered twice)."""
 
-    def add(cls: type[Term]) -> type[Term]:
-        if PLUGIN_TERMS.get(key, cls) is not cls:
-            raise ValueError(f"energy term {key!r} is registered twice")
-        PLUGIN_TERMS[key] = cls
-        return cls
+    def register(key: str):
+        def add(cls: type) -> type:
+            if registry.get(key, cls) is not cls:
+                raise ValueError(f"{what} {key!r} is registered twice")
+            registry[key] = cls
+            return cls
 
-    return add
+        return add
+
+    return register
+
+
+register_term = registrar(PLUGIN_TERMS, "energy term")
+"""Class decorator: ``@register_term(key)``, the term ``method.terms.<key>`` switches on (one
+file per term)."""
 
 
 def import_plugins() -> None:
