@@ -27,7 +27,7 @@ from mcmr.body.geometry import segment_closest
 from mcmr.core.conventions import UP_AXIS
 from mcmr.core.scene import Scene
 from mcmr.energy.operators import FrameRows
-from mcmr.energy.terms import StepContext, import_plugins, planted_height, registrar
+from mcmr.energy.terms import StepContext, planted_height, registered, registrar
 
 PLUGIN_CONSTRAINTS: dict[str, type[Constraint]] = {}
 """Hard constraints a method switches on by name (``method.constraints: {name: value}``), each
@@ -42,15 +42,7 @@ switches on (one file per constraint)."""
 
 def plugin_constraint(key: str) -> type[Constraint]:
     """The constraint class registered as ``key``. ConfigError for an unknown key."""
-    if key not in PLUGIN_CONSTRAINTS:
-        import_plugins()
-    if key not in PLUGIN_CONSTRAINTS:
-        from mcmr.core.errors import ConfigError
-
-        raise ConfigError(
-            f"method.constraints: no constraint {key!r}; registered: {sorted(PLUGIN_CONSTRAINTS)}"
-        )
-    return PLUGIN_CONSTRAINTS[key]
+    return registered(PLUGIN_CONSTRAINTS, key, "method.constraints", "constraint")
 
 
 RELEASE_EPS = 1e-9

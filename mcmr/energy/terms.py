@@ -67,15 +67,19 @@ def import_plugins() -> None:
 def plugin_term(key: str) -> type[Term]:
     """The term class registered as ``key`` (:func:`import_plugins` first). ConfigError for an
     unknown key."""
-    if key not in PLUGIN_TERMS:
+    return registered(PLUGIN_TERMS, key, "method.terms", "energy term")
+
+
+def registered(registry: dict, key: str, config_key: str, what: str) -> type:
+    """``registry[key]``, the plug-in modules imported first; a ConfigError naming
+    ``config_key`` and the registered keys for an unknown one."""
+    if key not in registry:
         import_plugins()
-    if key not in PLUGIN_TERMS:
+    if key not in registry:
         from mcmr.core.errors import ConfigError
 
-        raise ConfigError(
-            f"method.terms: no energy term {key!r}; registered: {sorted(PLUGIN_TERMS)}"
-        )
-    return PLUGIN_TERMS[key]
+        raise ConfigError(f"{config_key}: no {what} {key!r}; registered: {sorted(registry)}")
+    return registry[key]
 
 
 @dataclass(frozen=True)
