@@ -52,11 +52,11 @@ class SweepOutcome(Callback):
             from omegaconf import OmegaConf
 
             from mcmr.experiments.progress import Progress
-            from mcmr.experiments.sweep import _expand
+            from mcmr.experiments.sweep import count_jobs
 
             params = config.hydra.sweeper.get("params")
             params = OmegaConf.to_container(params) if params is not None else {}
-            total = len(_expand(dict(params), list(config.hydra.overrides.task)))
+            total = count_jobs(dict(params), list(config.hydra.overrides.task))
             name = config.get("experiment_name") or "sweep"
             _PROGRESS.append(Progress(total, str(name)).__enter__())
         except Exception:  # progress is never a reason for a sweep to fail

@@ -48,6 +48,11 @@ def _expand(params: dict, task: list[str]) -> list[list[str]]:
     return [list(job) for job in itertools.product(*per_key.values())]
 
 
+def count_jobs(params: dict, task: list[str]) -> int:
+    """How many jobs a multirun of sweeper ``params`` and command-line ``task`` runs."""
+    return len(_expand(params, task))
+
+
 def check_overrides(overrides: list[str]) -> None:
     """Reject, with our own error, overrides Hydra would fail on: bad syntax, an unknown config
     group option (``method=nope``, also inside sweeps), or a composition error."""

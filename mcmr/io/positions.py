@@ -114,7 +114,7 @@ def _load(path: Path, limits: Limits) -> dict[str, np.ndarray]:
         raise PositionsError(str(path), "not a numpy .npz archive (numpy.savez writes one)")
     wanted = (*KEYS, "end_site")
     try:
-        with zipfile.ZipFile(path) as zf:
+        with zipfile.ZipFile(path) as zf:  # one pass: every header bounded, then the arrays
             members = {m[:-4]: m for m in zf.namelist() if m.endswith(".npy")}
             missing = [k for k in KEYS if k not in members]
             if missing:
@@ -136,8 +136,11 @@ def _load(path: Path, limits: Limits) -> dict[str, np.ndarray]:
                 if key == "positions" and len(shape) == 3:
                     if (msg := check_load(limits, shape[0], shape[1])) is not None:
                         raise PositionsError(str(path), msg)
-        with np.load(path, allow_pickle=False) as z:
-            return {k: np.asarray(z[k]) for k in wanted if k in z.files}
+            arrays = {}
+            for key in (k for k in wanted if k in members):
+                with zf.open(members[key]) as fh:
+                    arrays[key] = np.lib.format.read_array(fh, allow_pickle=False)
+            return arrays
     except PositionsError:
         raise
     except Exception as e:  # a corrupt, encrypted or truncated member: the file, not a traceback

@@ -68,16 +68,13 @@ class SceneExtras:
             start = frames.start or 0
             stop = frames.stop if frames.stop is not None else pairs[:, 0].max(initial=0) + 1
             keep = (pairs[:, 0] >= start) & (pairs[:, 0] < stop)
-            remap = -np.ones(int(max(joints.max(initial=0), pairs[:, 1:].max(initial=0))) + 1, int)
-            remap[joints] = np.arange(len(joints))
+            remap = _new_index(joints, pairs[:, 1:])
             pairs = pairs[keep]
             pairs = np.stack([pairs[:, 0] - start, remap[pairs[:, 1]], remap[pairs[:, 2]]], 1)
             pairs = pairs[(pairs[:, 1] >= 0) & (pairs[:, 2] >= 0)]
         legs = self.legs
         if legs is not None:
-            remap = -np.ones(int(max(joints.max(initial=0), legs.max(initial=0))) + 1, int)
-            remap[joints] = np.arange(len(joints))
-            legs = remap[legs].reshape(-1, 2)
+            legs = _new_index(joints, legs)[legs].reshape(-1, 2)
             legs = legs[(legs >= 0).all(axis=1)]
         return SceneExtras(
             None if self.planted is None else self.planted[frames][:, joints],
@@ -85,6 +82,14 @@ class SceneExtras:
             pairs,
             legs,
         )
+
+
+def _new_index(joints: np.ndarray, used: np.ndarray) -> np.ndarray:
+    """Old stacked joint index -> its index among the kept ``joints`` (-1: dropped), for every
+    index up to the largest in ``joints`` or ``used``."""
+    remap = -np.ones(int(max(joints.max(initial=0), used.max(initial=0))) + 1, int)
+    remap[joints] = np.arange(len(joints))
+    return remap
 
 
 @dataclass(frozen=True)
