@@ -5,12 +5,14 @@ mcmr report SWEEP_DIR... [--out DIR]
                                   tables (CSV, Markdown, HTML) and figures of finished sweeps
 mcmr reproduce [--out DIR] [--work DIR] [--fresh] [OVERRIDES...]
                                   run the paper's experiments, write results/paper/
-mcmr export RUN_DIR [--out DIR] [--unit M]
-                                  the result as BVH (one file per character) and CSV
+mcmr export RUN_DIR [--out DIR] [--unit M] [--format bvh,csv,glb]
+                                  the result as BVH (one file per character), CSV, and GLB
+                                  (every character with a skinned body)
 mcmr animate RUN_DIR... [--out FILE] [--step K]
                                   source and result(s) side by side: GIF (and MP4 with ffmpeg)
 mcmr view RUN_DIR... [--out FILE.html]
-                                  an offline 3D page: source and runs, frame slider, plots
+                                  an offline 3D page: source and runs as bodies, frame slider,
+                                  plots
 mcmr sequence add NAME FILE... [--unit M] [--fps F] [--drop-first-frame] [--contact J1 J2]
                                   a sequence config for your own capture (user config dir)
 mcmr data fetch [--from DIR] ...  fill the data directory with the motion files
@@ -166,15 +168,22 @@ def _reproduce(args: list[str]) -> int:
 
 
 def _export(args: list[str]) -> int:
-    from mcmr.present.export import export_run
+    from mcmr.present.export import FORMATS, GLB_NAME, export_run
 
     p = argparse.ArgumentParser(prog="mcmr export", description="Export a job's result.")
     p.add_argument("run_dir", type=Path)
     p.add_argument("--out", type=Path, help="output directory (default: RUN_DIR/export)")
     p.add_argument("--unit", type=float, default=0.01, help="metres per BVH unit (0.01: cm)")
     p.add_argument("--data-dir", help="where the source files are now (default: as in the job)")
+    p.add_argument(
+        "--format",
+        default=",".join(FORMATS),
+        help=f"comma-separated, from {','.join(FORMATS)} (default: all): <character>.bvh, "
+        f"positions.csv, {GLB_NAME} (skinned bodies)",
+    )
     ns = p.parse_args(args)
-    for f in export_run(ns.run_dir, ns.out, ns.unit, ns.data_dir):
+    formats = [f.strip().lower() for f in ns.format.split(",") if f.strip()]
+    for f in export_run(ns.run_dir, ns.out, ns.unit, ns.data_dir, formats):
         print(f)
     return 0
 

@@ -81,12 +81,15 @@ def test_csv_export(giant):
     df = pd.read_csv(giant / "export" / "positions.csv")
     z = np.load(giant / "retargeted.npz")
     n, m, _ = z["positions"].shape
-    assert list(df.columns) == ["frame", "time_s", "character", "joint", "x", "y", "z"]
+    assert list(df.columns) == ["frame", "time_s", "character", "joint", "parent", "x", "y", "z"]
     assert len(df) == n * m and set(df.character) == {"A", "B"}
     row = df[(df.frame == 10) & (df.character == "A") & (df.joint == "RightHand")]
     j = [i for i, nm in enumerate(z["joint_names"]) if nm == "RightHand"][0]
     assert row[["x", "y", "z"]].to_numpy()[0] == pytest.approx(z["positions"][10, j], abs=1e-8)
     assert row["time_s"].item() == pytest.approx(10 / 60)
+    assert row["parent"].item() == "RightForeArm"
+    hips = df[(df.frame == 0) & (df.joint == "Hips")]
+    assert len(hips) == 2 and hips["parent"].isna().all()  # the two roots: empty
 
 
 def test_unchanged_motion_exports_the_source_rotations(data_dir, tmp_path):

@@ -154,6 +154,11 @@ def test_segment_distance_cases():
     assert segment_distances(p0, p1, np.array([0.5, -1, 1]), np.array([0.5, 1, 1])) == (
         pytest.approx(1.0)
     )  # crossing at height 1
+    q = np.array([[0.5, 0.5, 0], [0.3, 0.9, 0], [-1.0, 1.0, 0]])
+    # a point as the second segment (was: its distance to p0, 0.71 and 0.95 for the first two)
+    assert segment_distances(p0, p1, q, q) == pytest.approx([0.5, 0.9, np.sqrt(2)])
+    # and as the first
+    assert segment_distances(q, q, p0, p1) == pytest.approx([0.5, 0.9, np.sqrt(2)])
 
 
 def test_smoothness_known_acceleration():

@@ -200,3 +200,206 @@ def test_a_small_file_that_would_expand_past_the_limits_is_refused_before_readin
 def test_byte_string_names_are_read_as_text(tmp_path):
     data = _read(_write(tmp_path, joint_names=np.array([b"Hips", b"Knee", b"Foot"])))
     assert data.names == ("Hips", "Knee", "Foot")
+
+
+# ---------------------------------------------------------------- CSV
+def _csv_of(bvh_path, out, shuffle: bool = True):
+    """The BVH's every joint as a positions CSV (file units, time_s at the file's rate), its
+    rows after frame 0 shuffled (any order is allowed; frame 0 gives the joint order)."""
+    import pandas as pd
+
+    data = read_motion_data(bvh_path)
+    rot, trans = data.local_transforms(0, data.n_frames, 1.0)
+    pos, _ = forward_kinematics(data.parents, rot, trans)
+    n, J, _ = pos.shape
+    names = np.asarray(data.names)
+    df = pd.DataFrame({
+        "frame": np.repeat(np.arange(n), J),
+        "time_s": np.repeat(np.arange(n) / data.fps, J),
+        "joint": np.tile(names, n),
+        "parent": np.tile(np.where(data.parents >= 0, names[np.maximum(data.parents, 0)], ""), n),
+        "x": pos[..., 0].ravel(), "y": pos[..., 1].ravel(), "z": pos[..., 2].ravel(),
+        "end_site": np.tile(np.asarray(data.is_end_site, dtype=int), n),
+    })  # fmt: skip
+    if shuffle:
+        rest = np.random.default_rng(1).permutation(np.arange(J, n * J))
+        df = df.iloc[np.r_[np.arange(J), rest]]
+    df.to_csv(out, index=False, float_format="%.12g")
+    return out
+
+
+@pytest.mark.realdata
+def test_a_positions_csv_retargets_to_the_bvh_result(data_dir, tmp_path):
+    """The high_five pair as CSV (rows shuffled, the rate from time_s): the same scene as the
+    BVH files and mcmr at A 2.0x gives the BVH run's positions to 1e-6 m."""
+    from mcmr.experiments.compose import compose_run_config
+    from mcmr.experiments.pipeline import load_scene, solve
+
+    files = {c: _csv_of(f"{data_dir}/cmu_cgspeed_mb2010/{name}.bvh", tmp_path / f"{name}.csv")
+             for c, name in ((0, "20_11"), (1, "21_11"))}  # fmt: skip
+    args = (f"data_dir={data_dir}", "sequence=high_five", "method=mcmr", "target.scales=[2.0,1.0]")
+    out = {}
+    for kind, extra in (("bvh", ()), ("csv", tuple(
+            f"sequence.characters.{c}.file={f}" for c, f in files.items()))):  # fmt: skip
+        run = compose_run_config(*args, *extra)
+        scene = load_scene(run.sequence, run.skeleton, run.data_dir)
+        out[kind] = (scene, solve(run, scene)[0])
+    (s_bvh, r_bvh), (s_csv, r_csv) = out["bvh"], out["csv"]
+    assert s_csv.joint_names == s_bvh.joint_names and s_csv.n_frames == s_bvh.n_frames == 116
+    np.testing.assert_allclose(s_csv.positions, s_bvh.positions, atol=1e-8)
+    assert r_csv.stats["converged"]
+    np.testing.assert_allclose(r_csv.positions, r_bvh.positions, atol=1e-6)
+
+
+def _csv(tmp_path, text: str):
+    p = tmp_path / "p.csv"
+    p.write_text(text)
+    return p
+
+
+GOOD_CSV = """frame,time_s,joint,parent,x,y,z
+0,0.0,Hips,,0,1,0
+0,0.0,Knee,Hips,0,0.5,0
+0,0.0,Foot,Knee,0,0,0.1
+1,0.5,Hips,,0,1.1,0
+1,0.5,Knee,Hips,0,0.6,0
+1,0.5,Foot,Knee,0,0.1,0.1
+"""
+
+
+def test_a_positions_csv_is_read_with_its_tree_and_rate(tmp_path):
+    from mcmr.io.positions import read_positions_csv
+
+    # Children listed before their parents, rows out of order: parents first after reading.
+    text = GOOD_CSV.splitlines()
+    body = [text[3], text[2], text[1], text[6], text[4], text[5]]
+    d = read_positions_csv(_csv(tmp_path, "\n".join([text[0], *body]) + "\n"), Limits(), True,
+                           None)  # fmt: skip
+    assert d.names == ("Hips", "Knee", "Foot") and list(d.parents) == [-1, 0, 1]
+    assert d.fps == pytest.approx(2.0) and d.n_frames == 2
+    np.testing.assert_allclose(d.positions[1, 2], [0, 0.1, 0.1])
+    np.testing.assert_allclose(d.offsets[2], [0, -0.5, 0.1])
+    # source_fps wins over time_s (as over a BVH header); without either, a clear error.
+    assert read_positions_csv(_csv(tmp_path, GOOD_CSV), Limits(), True, 30.0).fps == 30.0
+    no_time = "\n".join(",".join(r.split(",")[:1] + r.split(",")[2:]) for r in GOOD_CSV.split("\n"))
+    with pytest.raises(FileFormatError, match=r"p.csv: no time_s column and no source_fps"):
+        read_positions_csv(_csv(tmp_path, no_time), Limits(), True, None)
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda t: t.replace("0,0.5,0\n", "0,zero,0\n", 1),
+         r"p.csv: line 3: y 'zero' is not a finite number .*frame '0', joint 'Knee'"),
+        (lambda t: t.replace(",Knee,Hips,", ",Knee,Foot,", 1),
+         r"line 6: joint 'Knee' has parent 'Hips', but 'Foot' on line 3"),
+        (lambda t: t.replace("1,0.5,Foot,Knee", "1,0.5,Foot,Ankle"),
+         r"line 7: joint 'Foot' has parent 'Ankle', but 'Knee' on line 4"),
+        (lambda t: t.replace("Knee,Hips", "Knee,Shin"),
+         r"line 3: parent 'Shin' of joint 'Knee' is not a joint of the file"),
+        (lambda t: t + "1,0.5,Knee,Hips,0,0.6,0\n",
+         r"line 8: frame 1, joint 'Knee' again \(first on line 6\)"),
+        (lambda t: t.replace("1,0.5,Foot,Knee,0,0.1,0.1\n", ""),
+         r"frame 1 has no row for joint 'Foot'"),
+        (lambda t: t.replace(",Hips,,", ",Hips,Foot,"),
+         r"joint 'Hips' is on a cycle of parents"),
+        (lambda t: t.replace("time_s,", "tim,"),
+         r"no 'time_s' column|no time_s column"),
+        (lambda t: t.replace("joint,", "name,"),
+         r"no 'joint' column \(a positions CSV has frame, joint, parent, x, y, z"),
+        (lambda t: t.replace("1,0.5,", "1,0.7,").replace("0,0.0,Foot", "0,0.0,Foot"),
+         None),  # a rate of 1/0.7 s: fine
+        (lambda t: t.replace("1,0.5,", "1.5,0.5,"), r"line 5: frame '1.5' is not a whole"),
+        (lambda t: "frame,character,joint,parent,x,y,z\n0,A,Hips,,0,1,0\n0,B,Hips,,1,1,0\n",
+         r"holds several characters \('A', 'B'\): give one file per character"),
+        (lambda t: t.replace("1,0.5,", "1,0.0,"), r"time_s does not increase"),
+        (lambda t: t.replace("x,y,z", "x,y,X"), r"column 'x' appears more than once"),
+        (lambda t: t.replace("1,0.5,Knee", "1,0.6,Knee"),
+         r"line 6: time_s of frame 1 differs from its other rows"),
+        (lambda t: t.split("1,0.5,Hips")[0], r"one frame: time_s cannot give the frame rate"),
+        (lambda t: t.replace('0,0.0,Foot,Knee,0,0,0.1', '0,0.0,"Foot\nX",Knee,0,0,0.1'),
+         r"row 3 has a quoted field with a line break"),
+    ],
+)  # fmt: skip
+def test_bad_positions_csvs_are_refused_naming_the_line(tmp_path, edit, message):
+    from mcmr.io.positions import read_positions_csv
+
+    p = _csv(tmp_path, edit(GOOD_CSV))
+    if message is None:
+        assert read_positions_csv(p, Limits(), True, None).fps == pytest.approx(1 / 0.7)
+        return
+    with pytest.raises(FileFormatError, match=message):
+        read_positions_csv(p, Limits(), True, None)
+
+
+def test_csv_text_is_tolerated_as_the_other_readers_tolerate_it(tmp_path):
+    """Spaces around fields, a trailing comma, a UTF-8 BOM, Latin-1 names, CRLF: read; the
+    rate from time_s is the whole span's (rounded times do not make 120 fps 120.0000048)."""
+    from mcmr.io.positions import read_positions_csv
+
+    rows = ["frame , time_s, joint, parent, x, y, z, end_site"]
+    for f in range(5):
+        t = f"{f / 120:.9f}"
+        rows += [f"{f}, {t}, Hüfte , ,0,1,0,0,", f"{f},{t},Knie,Hüfte ,0,0.5,0, 0,",
+                 f"{f},{t},Fuß,Knie,0,0,0.1,1,"]  # fmt: skip
+    p = tmp_path / "p.csv"
+    p.write_bytes(("\r\n".join(rows) + "\r\n").encode("latin-1"))
+    d = read_positions_csv(p, Limits(), True, None)
+    assert d.names == ("Hüfte", "Knie", "Fuß") and list(d.parents) == [-1, 0, 1]
+    assert d.fps == 120.0 and list(d.is_end_site) == [False, False, True]
+    p.write_bytes(b"\xef\xbb\xbf" + ("\n".join(rows) + "\n").encode("utf-8"))
+    assert read_positions_csv(p, Limits(), True, None).names == ("Hüfte", "Knie", "Fuß")
+
+
+def test_csv_errors_quote_nothing_from_a_file_outside_the_data_directory(tmp_path):
+    from mcmr.io.positions import read_positions_csv
+
+    p = _csv(tmp_path, GOOD_CSV.replace("0,0.5,0\n", "0,secret-diary,0\n", 1))
+    with pytest.raises(FileFormatError) as e:
+        read_positions_csv(p, Limits(), False, None)
+    assert "line 3: y (not shown" in str(e.value) and "secret" not in str(e.value)
+    p = _csv(tmp_path, GOOD_CSV.replace("joint,", "my secret diary,"))
+    with pytest.raises(FileFormatError) as e:
+        read_positions_csv(p, Limits(), False, None)
+    assert "no 'joint' column" in str(e.value) and "secret" not in str(e.value)
+
+
+def test_a_one_character_export_csv_reads_back_as_positions(tmp_path):
+    """``positions.csv`` of ``mcmr export`` holds a character's rows in the input format
+    (metres): one character's rows read back as its joint tree and positions."""
+    from mcmr.io.export import write_positions_csv
+    from mcmr.io.positions import read_positions_csv
+
+    rng = np.random.default_rng(3)
+    pos = rng.normal(size=(4, 3, 3))
+    write_positions_csv(tmp_path / "p.csv", pos, ["Hips", "Knee", "Foot"], [0, 0, 0], ["A"], 25.0,
+                        [-1, 0, 1])  # fmt: skip
+    d = read_positions_csv(tmp_path / "p.csv", Limits(), True, None)
+    assert d.names == ("Hips", "Knee", "Foot") and list(d.parents) == [-1, 0, 1]
+    assert d.fps == pytest.approx(25.0)
+    np.testing.assert_allclose(d.positions, pos, atol=1e-8)
+
+
+@pytest.mark.realdata
+def test_sequence_add_and_run_take_positions_csvs(data_dir, tmp_path):
+    """``mcmr sequence add`` takes .csv files (every registered reader's suffix) and the run
+    solves; an unknown suffix is refused naming the ones it knows."""
+    import json
+
+    from helpers import mcmr
+
+    (tmp_path / "pos").mkdir()
+    for f in ("20_11", "21_11"):
+        _csv_of(f"{data_dir}/cmu_cgspeed_mb2010/{f}.bvh", tmp_path / "pos" / f"{f}.csv")
+    env = {"MCMR_DATA_DIR": str(tmp_path), "MCMR_CONF_DIR": str(tmp_path / "conf")}
+    r = mcmr("sequence", "add", "csv_pair", "pos/20_11.csv", "pos/21_11.csv", "--unit",
+             "0.056444", "--fps", "60", "--drop-first-frame", env=env)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "run"
+    r = mcmr("run", "sequence=csv_pair", "method=mcmr", "sequence.stop=40",
+             f"hydra.run.dir={out}", env=env)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["n_frames"] == 20 and m["converged"] and m["bone_err_max"] < 1e-6
+    r = mcmr("sequence", "add", "other", "a.fbx", env=env)
+    assert r.returncode != 0 and "a.fbx: not a motion file (.amc, .bvh, .csv, .npz)" in r.stderr

@@ -192,7 +192,8 @@ def test_contact_frame_shows_the_giant_twice_as_tall(browser, page_file, runs):
     # Drawn extents include the raised arms (the high five), so they compare at 1.5 here.
     want = np.ptp(pos[ch == 0, 1]) / np.ptp(pos[ch == 1, 1])
     assert 1.3 < want < 2.3
-    ctx, page, errors, _ = _open(browser, page_file, f"frame={fc}&side=1&panels={mcmr_panel}")
+    hash_ = f"frame={fc}&side=1&panels={mcmr_panel}&body=0"
+    ctx, page, errors, _ = _open(browser, page_file, hash_)
     try:
         img = _canvas_png(page)
         ratio = _extent(img, data["colours"][0]) / _extent(img, data["colours"][1])
@@ -201,7 +202,7 @@ def test_contact_frame_shows_the_giant_twice_as_tall(browser, page_file, runs):
     finally:
         ctx.close()
     # The source alone: both about the same height (A unscaled there).
-    ctx, page, errors, _ = _open(browser, page_file, f"frame={fc}&side=1&panels=0")
+    ctx, page, errors, _ = _open(browser, page_file, f"frame={fc}&side=1&panels=0&body=0")
     try:
         img = _canvas_png(page)
         src = z["source"][fc]
@@ -276,7 +277,8 @@ def test_odd_pages_open_without_errors(browser, runs, tmp_path):
 
 @pytest.mark.browser
 def test_overlay_colours_runs_by_method(browser, page_file):
-    """Side by side, bones have the characters' colours; overlaid, each run its method's."""
+    """Side by side, bones have the characters' colours; overlaid, each run its method's
+    (sticks: unlit, exact colours)."""
     mcmr_panel = 1 + METHODS.index("mcmr")
 
     def share(img, colour):
@@ -285,7 +287,9 @@ def test_overlay_colours_runs_by_method(browser, page_file):
 
     shares = {}
     for mode in ("", "&overlay=1"):
-        ctx, page, errors, _ = _open(browser, page_file, f"frame=60&panels={mcmr_panel}{mode}")
+        ctx, page, errors, _ = _open(
+            browser, page_file, f"frame=60&panels={mcmr_panel}&body=0{mode}"
+        )
         try:
             img = _canvas_png(page)
             shares[mode] = (share(img, "#2ca02c"), share(img, "#17becf"))
@@ -295,3 +299,152 @@ def test_overlay_colours_runs_by_method(browser, page_file):
     (green_side, cyan_side), (green_over, cyan_over) = shares[""], shares["&overlay=1"]
     assert green_side > 1e-4 and cyan_side < 1e-5, shares
     assert cyan_over > 1e-4 and green_over < 1e-5, shares
+
+
+# ---------------------------------------------------------------- bodies
+def _drawn(img: np.ndarray) -> float:
+    """Share of the canvas not background (#f4f4f2) nor grid grey."""
+    bg = np.array([0xF4, 0xF4, 0xF2]) / 255
+    off = np.abs(img - bg).max(axis=-1) > 0.08
+    grey = np.ptp(img, axis=-1) < 0.06  # the floor grid's lines
+    return float((off & ~grey).mean())
+
+
+def _magenta(img: np.ndarray) -> float:
+    """Share of the canvas in the interpenetration colour (lit magenta: red and blue well
+    above green)."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return float(((r > 0.45) & (b > 0.45) & (g < 0.25)).mean())
+
+
+def _shifted_into_a(run_dir: Path, tmp_path: Path) -> Path:
+    """A copy of the job with B moved 80% of the way to A's root (horizontally) on every
+    frame: their bodies overlap, where the source's do not."""
+    d = tmp_path / "into"
+    shutil.copytree(run_dir, d)
+    z = dict(np.load(d / "retargeted.npz"))
+    P, ch = z["positions"], z["character"]
+    roots = [np.flatnonzero((ch == c) & (z["parents"] < 0))[0] for c in (0, 1)]
+    shift = (P[:, roots[0]] - P[:, roots[1]]) * np.array([1.0, 0.0, 1.0]) * 0.8
+    P[:, ch == 1] += shift[:, None]
+    np.savez(d / "retargeted.npz", **z)
+    return d
+
+
+def _penetrating_bones(data: dict, panel: int, f: int) -> list[str]:
+    """The page's rule, computed here from the page's own data with the metric's segment
+    distance: bones of different characters whose capsules overlap by more than
+    penetration_depth beyond their closeness in the source."""
+    import base64
+
+    from mcmr.metrics.quality import segment_distances
+
+    n, J = data["n_frames"], data["n_joints"]
+    arr = [np.frombuffer(base64.b64decode(a), "<f4").reshape(n, J, 3) for a in data["arrays"]]
+    ch, par = np.asarray(data["character"]), np.asarray(data["parents"])
+    bones = [(j, p) for j, p in enumerate(par) if p >= 0]
+    r = np.asarray(data["capsule_radius"]) * np.asarray(data["panels"][panel]["body_scale"])[ch]
+    out = set()
+    for ja, pa in bones:
+        for jb, pb in bones:
+            if ch[ja] >= ch[jb]:
+                continue
+            d = float(segment_distances(*(arr[panel][f, k] for k in (ja, pa, jb, pb))))
+            d_src = float(segment_distances(*(arr[0][f, k] for k in (ja, pa, jb, pb))))
+            allowed = min(r[ja] + r[jb], d_src)
+            if allowed - d > data["penetration_depth"]:
+                out |= {f"{data['character_names'][ch[ja]]}:{data['joint_names'][ja]}",
+                        f"{data['character_names'][ch[jb]]}:{data['joint_names'][jb]}"}  # fmt: skip
+    return sorted(out)
+
+
+@pytest.mark.browser
+def test_bodies_are_drawn_and_toggle_back_to_sticks(browser, page_file):
+    """By default the page draws capsule bodies: the figures cover several times the pixels
+    of the sticks; unticking 'bodies' gives the sticks again, as ``#body=0`` does."""
+    mcmr_panel = 1 + METHODS.index("mcmr")
+    ctx, page, errors, _ = _open(browser, page_file, f"frame=60&panels={mcmr_panel}")
+    try:
+        assert page.evaluate("window.mcmrView.bodies") is True
+        body = _canvas_png(page)
+        page.locator("#bodies").uncheck()
+        assert page.evaluate("window.mcmrView.bodies") is False
+        sticks = _canvas_png(page)
+        assert errors == []
+    finally:
+        ctx.close()
+    # measured 0.43% of the canvas against 0.11%
+    assert _drawn(body) > 2.5 * _drawn(sticks) and _drawn(sticks) > 5e-4, (
+        _drawn(body), _drawn(sticks))  # fmt: skip
+    ctx, page, errors, _ = _open(browser, page_file, f"frame=60&panels={mcmr_panel}&body=0")
+    try:
+        np.testing.assert_allclose(_canvas_png(page), sticks, atol=0.02)
+    finally:
+        ctx.close()
+
+
+@pytest.mark.browser
+def test_interpenetration_is_coloured(browser, runs, tmp_path):
+    """B pushed into the giant: the overlapping capsules turn magenta; the page's list of
+    interpenetrating bones is the one the rule gives computed here, and on every frame checked
+    the page colours something exactly where the penetration metric (run on that frame) finds
+    an overlap deeper than metrics.penetration_depth. The mcmr run itself (no
+    interpenetration at that frame) has none and no magenta."""
+    from omegaconf import OmegaConf
+
+    from mcmr.metrics.quality import MetricsSpec, Skeletons, penetration_metrics, size_factors
+
+    f = 60
+    ok_page = write_view([runs["mcmr"]], tmp_path / "ok.html")
+    bad_dir = _shifted_into_a(runs["mcmr"], tmp_path)
+    bad_page = write_view([bad_dir], tmp_path / "bad.html")
+    want = _penetrating_bones(view_data([bad_dir]), 1, f)
+    assert len(want) >= 4 and {w[0] for w in want} == {"A", "B"}
+    assert _penetrating_bones(view_data([runs["mcmr"]]), 1, f) == []
+    shots, per_frame = {}, {}
+    frames = (0, 20, 40, 60, 80, 100, 115)
+    for name, pf in (("ok", ok_page), ("bad", bad_page)):
+        ctx, page, errors, _ = _open(browser, pf, f"frame={f}&panels=1")
+        try:
+            shots[name] = (_canvas_png(page), page.evaluate("window.mcmrView.penetrating(1)"))
+            per_frame[name] = []
+            for k in frames:
+                page.evaluate(f"window.mcmrView.setFrame({k})")
+                per_frame[name].append(bool(page.evaluate("window.mcmrView.penetrating(1)")))
+            assert errors == []
+        finally:
+            ctx.close()
+    assert shots["bad"][1] == want
+    assert shots["ok"][1] == []
+    assert _magenta(shots["bad"][0]) > 0.002 and _magenta(shots["ok"][0]) < 1e-4, (
+        _magenta(shots["bad"][0]), _magenta(shots["ok"][0]))  # fmt: skip
+    # The metric's verdict on each frame (its radii, size factors and touch allowance).
+    cfg = OmegaConf.to_container(OmegaConf.load(runs["mcmr"] / "run_config.yaml"))
+    radius = cfg["metrics"]["capsule_radius"] or cfg["skeleton"]["capsule_radius"]
+    spec = MetricsSpec(bone_class=cfg["skeleton"]["bone_class"], radius=radius)
+    for name, d in (("ok", runs["mcmr"]), ("bad", bad_dir)):
+        z = np.load(d / "retargeted.npz")
+        sk = Skeletons([str(v) for v in z["joint_names"]], z["parents"], z["character"])
+        b = sk.bones
+        lengths = np.linalg.norm(z["positions"][:, b[:, 0]] - z["positions"][:, b[:, 1]], axis=-1)
+        scale = size_factors(z["source"], sk, lengths.mean(axis=0))
+        metric = [penetration_metrics(z["positions"][k : k + 1], sk, spec, scale,
+                                      z["source"][k : k + 1])[0] > spec.penetration_depth
+                  for k in frames]  # fmt: skip
+        assert per_frame[name] == metric, (name, per_frame[name], metric)
+    assert sum(per_frame["bad"]) >= 5 and not any(per_frame["ok"])  # measured 6 of 7
+
+
+def test_no_radius_for_some_bone_colours_nothing(runs, tmp_path):
+    """Without a capsule radius for every bone the metric measures no penetration, so the
+    page colours none (the bodies are drawn at the default radius)."""
+    import yaml
+
+    d = _shifted_into_a(runs["mcmr"], tmp_path)
+    cfg = yaml.safe_load((d / "run_config.yaml").read_text())
+    cfg["skeleton"]["bone_class"].pop("LeftForeArm")
+    (d / "run_config.yaml").write_text(yaml.safe_dump(cfg))
+    data = view_data([d])
+    assert data["penetration_depth"] is None
+    assert 0.05 in data["capsule_radius"]  # LeftForeArm's body: the default radius
+    assert view_data([runs["mcmr"]])["penetration_depth"] == pytest.approx(0.01)

@@ -25,8 +25,7 @@ from mcmr.core.errors import ConfigError
 from mcmr.experiments.compose import conf_dir, user_conf_dir
 from mcmr.experiments.config import is_safe_name
 from mcmr.io.atomic import atomic_write_text
-
-SUFFIXES = (".bvh", ".amc", ".npz")
+from mcmr.io.readers import known_suffixes
 
 
 def add_sequence(
@@ -56,9 +55,10 @@ def add_sequence(
         raise ConfigError(f"sequence {name!r} is one of mcmr's own: choose another name")
     if len(files) < 1:
         raise ConfigError("a sequence needs at least one motion file")
+    suffixes = known_suffixes()  # every reader's (mcmr.io.readers)
     for f in files:
-        if Path(f).suffix.lower() not in SUFFIXES:
-            raise ConfigError(f"{f}: not a motion file ({', '.join(SUFFIXES)})")
+        if Path(f).suffix.lower() not in suffixes:
+            raise ConfigError(f"{f}: not a motion file ({', '.join(suffixes)})")
         if not Path(f).is_absolute() and ".." in Path(f).parts:  # as mcmr run reads them
             raise ConfigError(
                 f"{f}: '..' leaves the data directory; give a path in it or an absolute path"

@@ -40,8 +40,23 @@ class _Node:
     offset: np.ndarray  # (3,) metres
     joint: int  # kept joint it stands for (helpers: the kept parent), for its position
     end_site: bool
+    helper: bool = False  # a zero-offset joint of its own for one bone of a branching joint
     glob: np.ndarray | None = None  # (n, 3, 3)
     leaf: np.ndarray | None = None  # (3,) metres: End Site offset of a kept leaf joint
+
+
+def mean_bone_lengths(positions: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """(m,) mean over frames of each joint's distance to its parent (metres; 0 for roots)."""
+    d = positions - positions[:, np.maximum(parents, 0)]
+    return np.linalg.norm(d, axis=-1).mean(axis=0)
+
+
+def body_scale(lengths: np.ndarray, offsets: np.ndarray, parents: np.ndarray) -> float:
+    """The character's size against its source: the median ratio of its bone ``lengths``
+    (m,) to the source's rest ``offsets`` (m, 3), over the joints that have a parent."""
+    has = parents >= 0
+    src_len = np.linalg.norm(offsets, axis=1)
+    return float(np.median(lengths[has] / np.maximum(src_len[has], 1e-12)))
 
 
 def export_nodes(
@@ -64,15 +79,14 @@ def export_nodes(
             f"{src.joint_frames.shape[1]} joints x {src.joint_frames.shape[0]} frames"
         )
     if lengths is None:
-        d = positions - positions[:, np.maximum(parents, 0)]
-        lengths = np.linalg.norm(d, axis=-1).mean(axis=0)
+        lengths = mean_bone_lengths(positions, parents)
     children: list[list[int]] = [[] for _ in range(m)]
     for j, p in enumerate(parents):
         if p >= 0:
             children[p].append(j)
     taken = set(names)
     src_len = np.linalg.norm(off, axis=1)
-    scale = float(np.median(lengths[parents >= 0] / np.maximum(src_len[parents >= 0], 1e-12)))
+    scale = body_scale(lengths, sk.offsets, parents)
     nodes: list[_Node] = []
     node_of = -np.ones(m, dtype=np.int64)  # node index of each kept joint
     owner = -np.ones(m, dtype=np.int64)  # node whose rotation turns the bone to each joint
@@ -85,7 +99,7 @@ def export_nodes(
                 helper = src.offset_parent[j]
                 if helper in taken:
                     helper = f"{names[p]}_{names[j]}"
-                nodes.append(_Node(helper, parent_node, np.zeros(3), p, False))
+                nodes.append(_Node(helper, parent_node, np.zeros(3), p, False, helper=True))
                 parent_node = len(nodes) - 1
             owner[j] = parent_node
         direction = off[j] / max(src_len[j], 1e-12)
@@ -203,22 +217,26 @@ def write_positions_csv(
     character,
     character_names,
     fps: float,
+    parents=None,
 ) -> Path:
-    """Long-format CSV: frame, time (s), character, joint, x, y, z (metres, +Y up)."""
+    """Long-format CSV: frame, time (s), character, joint, parent (its name, empty for a
+    root; with ``parents``), x, y, z (metres, +Y up). One character's rows are a positions
+    file :mod:`mcmr.io.positions` reads."""
     import pandas as pd
 
     n, m, _ = positions.shape
-    df = pd.DataFrame(
-        {
-            "frame": np.repeat(np.arange(n), m),
-            "time_s": np.repeat(np.arange(n) / fps, m),
-            "character": np.tile(np.asarray(character_names)[np.asarray(character)], n),
-            "joint": np.tile(np.asarray(joint_names), n),
-            "x": positions[..., 0].ravel(),
-            "y": positions[..., 1].ravel(),
-            "z": positions[..., 2].ravel(),
-        }
-    )
+    names = np.asarray([str(v) for v in joint_names])
+    cols = {
+        "frame": np.repeat(np.arange(n), m),
+        "time_s": np.repeat(np.arange(n) / fps, m),
+        "character": np.tile(np.asarray(character_names)[np.asarray(character)], n),
+        "joint": np.tile(names, n),
+    }
+    if parents is not None:
+        par = np.asarray(parents)
+        cols["parent"] = np.tile(np.where(par >= 0, names[np.maximum(par, 0)], ""), n)
+    cols.update(x=positions[..., 0].ravel(), y=positions[..., 1].ravel(),
+                z=positions[..., 2].ravel())  # fmt: skip
     out = Path(path)
-    atomic_write_text(out, df.to_csv(index=False, float_format="%.9f"))
+    atomic_write_text(out, pd.DataFrame(cols).to_csv(index=False, float_format="%.9f"))
     return out

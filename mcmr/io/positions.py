@@ -15,6 +15,21 @@ inference).
 - ``fps``: the frame rate (a number > 0);
 - optionally ``end_site``: (J,) bool, joints that are end sites (leaves carrying no rotation).
 
+``.csv`` (long format, one row per frame and joint, a header row; what ``mcmr export`` writes
+as ``positions.csv`` for a run of one character), columns:
+
+- ``frame``: the frame number, 0 to n-1, every frame holding every joint once;
+- ``joint``: the joint's name; ``parent``: its parent's name, empty for a root (the same on
+  every frame);
+- ``x``, ``y``, ``z``: its position in file units;
+- optionally ``time_s``: seconds, giving the frame rate (frames evenly spaced; the rate is
+  (n - 1) / the time span, taken as the whole number within 1e-5 of it, if any; else the
+  sequence's ``source_fps`` must give it), ``end_site`` (0/1, true/false), and ``character``
+  (one value: a file per character).
+
+Rows may come in any order; joints are ordered parents first (in the order of first
+appearance otherwise). Both go through one gate, :func:`parse_positions`.
+
 The reader turns positions into the reader protocol's local transforms exactly: every local
 rotation is the identity and every joint's local translation is its offset from its parent on
 that frame, so forward kinematics gives the file's positions back (to rounding) and bone
@@ -224,6 +239,219 @@ def read_positions(
     """The positions reader (:mod:`mcmr.io.readers`). ``source_fps`` is applied by the caller."""
     p = Path(path)
     return parse_positions(_load(p, limits), str(p), limits)
+
+
+CSV_COLUMNS = ("frame", "joint", "parent", "x", "y", "z")
+"""The columns a positions ``.csv`` must have (``time_s``, ``end_site``, ``character``
+optional)."""
+
+
+def _csv_fail(path: str, line: int, message: str) -> PositionsError:
+    return PositionsError(path, f"line {line}: {message}")
+
+
+def _csv_table(path: Path, where: str):
+    """The CSV as a table of stripped strings: UTF-8 (a BOM allowed), UTF-16 with a BOM, or
+    else Latin-1, as the other text readers take."""
+    import pandas as pd
+
+    with open(path, "rb") as fh:
+        head = fh.read(4)
+    encodings = ["utf-16"] if head[:2] in (b"\xff\xfe", b"\xfe\xff") else ["utf-8-sig", "latin-1"]
+    for enc in encodings:
+        try:
+            df = pd.read_csv(path, dtype=str, keep_default_na=False, skip_blank_lines=False,
+                             index_col=False, encoding=enc)  # fmt: skip
+            break
+        except UnicodeError:
+            continue
+        except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as e:
+            msg = str(e).strip().splitlines()[0][:120] if str(e).strip() else type(e).__name__
+            raise PositionsError(where, f"not a CSV table ({msg})") from None
+    else:
+        raise PositionsError(where, "not text (UTF-8, UTF-16 or Latin-1)")
+    return df.apply(lambda col: col.str.strip())
+
+
+def _load_csv(
+    path: Path, limits: Limits, source_fps: float | None, quote: bool = True
+) -> dict[str, np.ndarray]:
+    """The arrays of a positions ``.csv`` (see the module docstring), for
+    :func:`parse_positions`. Errors name the file, the line and the column; they quote the
+    file's text (at most 40 characters) only where ``quote``."""
+    import pandas as pd
+
+    where = str(path)
+    size = path.stat().st_size
+    if size > limits.max_file_bytes:
+        mib = size / 2**20
+        raise PositionsError(where, f"{mib:.1f} MiB, more than limits.max_file_mb")
+
+    def show(v) -> str:
+        if not quote:
+            return "(not shown: the file is outside the data directory)"
+        v = str(v)
+        return repr(v[:40]) + ("..." if len(v) > 40 else "")
+
+    df = _csv_table(path, where)
+    cols = [str(c).strip().lower() for c in df.columns]
+    twice = sorted({c for c in cols if cols.count(c) > 1})
+    if twice:
+        raise PositionsError(where, f"column {show(twice[0])} appears more than once")
+    df.columns = cols
+    missing = [c for c in CSV_COLUMNS if c not in df.columns]
+    if missing:
+        have = ", ".join(show(c) for c in cols[:10]) if quote else show("")
+        raise PositionsError(
+            where, f"no {missing[0]!r} column (a positions CSV has {', '.join(CSV_COLUMNS)}, "
+            f"optionally time_s, end_site, character; it has {have})"
+        )  # fmt: skip
+    broken = df.apply(lambda col: col.str.contains("\n", regex=False)).any(axis=1).to_numpy()
+    if broken.any():
+        raise PositionsError(
+            where, f"row {int(np.argmax(broken)) + 1} has a quoted field with a line break "
+            f"(a positions CSV has one row per line)"
+        )  # fmt: skip
+    line = np.arange(len(df)) + 2  # the header is line 1
+    blank = (df == "").all(axis=1).to_numpy()
+    df, line = df[~blank].reset_index(drop=True), line[~blank]
+    if len(df) == 0:
+        raise PositionsError(where, "no rows after the header")
+    if "character" in df.columns and df["character"].nunique() > 1:
+        names = [show(v) for v in sorted(df["character"].unique())[:5]]
+        raise PositionsError(
+            where, f"holds several characters ({', '.join(names)}): give one file per character"
+        )
+    for c in ("frame", "joint"):
+        empty = (df[c] == "").to_numpy()
+        if empty.any():
+            raise _csv_fail(where, int(line[np.argmax(empty)]), f"no {c}")
+    num = {}
+    for c in ("frame", "x", "y", "z", *(["time_s"] if "time_s" in df.columns else [])):
+        v = pd.to_numeric(df[c], errors="coerce").to_numpy(dtype=float)
+        bad = ~np.isfinite(v) | (np.abs(v) > MAX_ABS_VALUE)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise _csv_fail(where, int(line[k]), f"{c} {show(df[c][k])} is not a finite number "
+                            f"within {MAX_ABS_VALUE:g} (frame {show(df['frame'][k])}, joint "
+                            f"{show(df['joint'][k])})")  # fmt: skip
+        num[c] = v
+    frame = num["frame"]
+    if (frame != np.round(frame)).any() or (frame < 0).any():
+        k = int(np.argmax((frame != np.round(frame)) | (frame < 0)))
+        raise _csv_fail(where, int(line[k]), f"frame {show(df['frame'][k])} is not a whole number "
+                        f">= 0")  # fmt: skip
+    frame = frame.astype(np.int64)
+    names = list(dict.fromkeys(df["joint"]))  # first appearance order
+    J, n = len(names), int(frame.max()) + 1
+    if (msg := check_load(limits, n, J)) is not None:  # before the array is made
+        raise PositionsError(where, msg)
+    index = {nm: j for j, nm in enumerate(names)}
+    jidx = df["joint"].map(index).to_numpy()
+    # Parents: one per joint, the same on every row, naming a joint of the file.
+    parent_of: dict[str, tuple[str, int]] = {}
+    for k, (nm, par) in enumerate(zip(df["joint"], df["parent"], strict=True)):
+        seen = parent_of.setdefault(nm, (par, int(line[k])))
+        if seen[0] != par:
+            raise _csv_fail(where, int(line[k]), f"joint {show(nm)} has parent {show(par)}, but "
+                            f"{show(seen[0])} on line {seen[1]}")  # fmt: skip
+    for nm, (par, ln) in parent_of.items():
+        if par and par not in index:
+            raise _csv_fail(where, ln, f"parent {show(par)} of joint {show(nm)} is not a joint "
+                            f"of the file")  # fmt: skip
+        if par == nm:
+            raise _csv_fail(where, ln, f"joint {show(nm)} is its own parent")
+    # Every (frame, joint) once.
+    slot = frame * J + jidx
+    order = np.argsort(slot, kind="stable")
+    dup = np.flatnonzero(np.diff(slot[order]) == 0)
+    if len(dup):
+        a, b = order[dup[0]], order[dup[0] + 1]
+        raise _csv_fail(where, int(line[b]), f"frame {frame[b]}, joint {show(df['joint'][b])} "
+                        f"again (first on line {line[a]})")  # fmt: skip
+    if len(slot) != n * J:
+        have = np.zeros(n * J, dtype=bool)
+        have[slot] = True
+        f, j = divmod(int(np.argmin(have)), J)
+        raise PositionsError(where, f"frame {f} has no row for joint {show(names[j])} (every "
+                             f"frame 0 to {n - 1} needs every joint)")  # fmt: skip
+    pos = np.zeros((n, J, 3))
+    pos[frame, jidx] = np.stack([num["x"], num["y"], num["z"]], axis=1)
+    # Parents first: a depth-first order from the roots, children in order of appearance.
+    kids: dict[str, list[str]] = {}
+    for nm in names:
+        kids.setdefault(parent_of[nm][0], []).append(nm)
+    ordered: list[str] = []
+    stack = list(reversed(kids.get("", [])))
+    while stack:
+        nm = stack.pop()
+        ordered.append(nm)
+        stack.extend(reversed(kids.get(nm, [])))
+    if len(ordered) != J:  # a cycle: joints never reached from a root
+        lost = next(nm for nm in names if nm not in set(ordered))
+        raise _csv_fail(where, parent_of[lost][1], f"joint {show(lost)} is on a cycle of "
+                        f"parents (no root above it)")  # fmt: skip
+    perm = np.array([index[nm] for nm in ordered])
+    new = {nm: k for k, nm in enumerate(ordered)}
+    arrays = {
+        "positions": pos[:, perm],
+        "joint_names": np.asarray(ordered),
+        "parents": np.array([new[parent_of[nm][0]] if parent_of[nm][0] else -1 for nm in ordered]),
+    }
+    if "end_site" in df.columns:
+        truth = {"1": True, "true": True, "0": False, "false": False, "": False}
+        flags = df["end_site"].str.lower()
+        bad = ~flags.isin(list(truth))
+        if bad.any():
+            k = int(np.argmax(bad.to_numpy()))
+            raise _csv_fail(where, int(line[k]), f"end_site {show(df['end_site'][k])} is not "
+                            f"0/1 or true/false")  # fmt: skip
+        flag = flags.map(truth).to_numpy(dtype=bool)
+        end = np.zeros(J, dtype=bool)
+        end[jidx] = flag
+        differs = flag != end[jidx]
+        if differs.any():
+            k = int(np.argmax(differs))
+            raise _csv_fail(where, int(line[k]), f"end_site of joint {show(df['joint'][k])} "
+                            f"differs from its other rows")  # fmt: skip
+        arrays["end_site"] = end[perm]
+    if source_fps is not None:
+        fps = float(source_fps)
+    elif "time_s" in num:
+        t = np.zeros(n)
+        t[frame] = num["time_s"]
+        differs = np.abs(num["time_s"] - t[frame]) > 1e-9 * max(1.0, float(np.abs(t).max()))
+        if differs.any():
+            k = int(np.argmax(differs))
+            raise _csv_fail(where, int(line[k]), f"time_s of frame {frame[k]} differs from its "
+                            f"other rows")  # fmt: skip
+        if n < 2:
+            raise PositionsError(where, "one frame: time_s cannot give the frame rate (set the "
+                                 "sequence's source_fps)")  # fmt: skip
+        dt = np.diff(t)
+        if not (dt > 0).all():
+            raise PositionsError(where, "time_s does not increase from frame to frame (it gives "
+                                 "the frame rate: or set the sequence's source_fps)")  # fmt: skip
+        if np.ptp(dt) > 1e-3 * np.median(dt):
+            raise PositionsError(where, f"time_s steps vary ({dt.min():.6g} to {dt.max():.6g} s): "
+                                 f"frames must be evenly spaced")  # fmt: skip
+        fps = (n - 1) / float(t[-1] - t[0])  # the whole span: rounded times cancel out
+        if abs(fps - round(fps)) <= 1e-5 * fps:  # times written to a few decimals: 120, not
+            fps = float(round(fps))  # 120.0000012
+    else:
+        raise PositionsError(where, "no time_s column and no source_fps: the frame rate is "
+                             "unknown (add time_s, or set the sequence's source_fps)")  # fmt: skip
+    arrays["fps"] = np.float64(fps)
+    return arrays
+
+
+@register_reader(".csv")
+def read_positions_csv(
+    path: Path, limits: Limits, quote: bool, source_fps: float | None
+) -> PositionsData:
+    """The positions CSV reader (:mod:`mcmr.io.readers`; the module docstring has the format)."""
+    p = Path(path)
+    return parse_positions(_load_csv(p, limits, source_fps, quote), str(p), limits)
 
 
 def write_positions(

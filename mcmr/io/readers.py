@@ -67,17 +67,24 @@ def register_reader(*suffixes: str) -> Callable[[Reader], Reader]:
     return add
 
 
-def reader_for(path: Path) -> Reader:
-    """The reader of ``path`` by its suffix; ConfigError naming the file and the known types."""
+def known_suffixes() -> tuple[str, ...]:
+    """Every registered reader's file suffix (lower case, sorted), every module of
+    :mod:`mcmr.io` imported first so that each reader has registered itself."""
     import importlib
     import pkgutil
 
     import mcmr.io as package
 
+    for info in pkgutil.iter_modules(package.__path__):
+        importlib.import_module(f"{package.__name__}.{info.name}")
+    return tuple(sorted(READERS))
+
+
+def reader_for(path: Path) -> Reader:
+    """The reader of ``path`` by its suffix; ConfigError naming the file and the known types."""
     suffix = path.suffix.lower()
     if suffix not in READERS:
-        for info in pkgutil.iter_modules(package.__path__):
-            importlib.import_module(f"{package.__name__}.{info.name}")
+        known_suffixes()
     if suffix not in READERS:
         known = ", ".join(sorted(READERS))
         raise ConfigError(

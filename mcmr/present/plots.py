@@ -22,6 +22,13 @@ log = logging.getLogger("mcmr")
 
 SCALED_COLOUR = "#2ca02c"  # the scaled character is green, as in the paper's Figure 4
 OTHER_COLOURS = ("#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
+
+
+def character_colour(c: int) -> str:
+    """Colour of character ``c`` in figures, pages and exported bodies (A green)."""
+    return SCALED_COLOUR if c == 0 else OTHER_COLOURS[(c - 1) % len(OTHER_COLOURS)]
+
+
 METHOD_ORDER = METHODS  # the paper's four, SCMR, mcmr's (mcmr.model.methods)
 _LOOK = {  # colour and marker of each method in figures and pages (presentation only)
     "srp_wos": ("#d62728", "o"),
@@ -98,8 +105,7 @@ def _draw(ax, pos, parents, character, axis, lim):
     for j, p in enumerate(parents):
         if p < 0:
             continue
-        c = character[j]
-        col = SCALED_COLOUR if c == 0 else OTHER_COLOURS[(c - 1) % len(OTHER_COLOURS)]
+        col = character_colour(character[j])
         seg = pos[[p, j]]
         ax.plot(seg @ axis, seg[:, 1], color=col, lw=1.6, solid_capstyle="round")
     ax.set_xlim(*lim[0])

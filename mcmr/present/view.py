@@ -26,10 +26,11 @@ import numpy as np
 
 from mcmr.core.errors import DataError
 from mcmr.io.atomic import atomic_write_text
+from mcmr.metrics.quality import MetricsSpec, Skeletons, size_factors
+from mcmr.present.export import joint_radii
 from mcmr.present.plots import (
     METHOD_STYLE,
-    OTHER_COLOURS,
-    SCALED_COLOUR,
+    character_colour,
     contact_frame,
 )
 from mcmr.runs.jobdir import RUN_CONFIG, read_outputs
@@ -81,13 +82,31 @@ def _module_url(name: str) -> str:
     return "data:text/javascript;base64," + base64.b64encode(src).decode("ascii")
 
 
-def _character_colours(n: int) -> list[str]:
-    return [SCALED_COLOUR if c == 0 else OTHER_COLOURS[(c - 1) % len(OTHER_COLOURS)]
-            for c in range(n)]  # fmt: skip
-
-
 def _joint_indices(names, character, wanted, c: int) -> list[int]:
     return [j for j, nm in enumerate(names) if character[j] == c and nm in wanted]
+
+
+def body_scales(pos: np.ndarray, src: np.ndarray, sk: Skeletons) -> list[float]:
+    """Each character's size in ``pos`` against the source ``src`` (both (n, J, 3)), as the
+    penetration metric scales the capsules (:func:`mcmr.metrics.quality.size_factors`: its
+    summed mean bone lengths over the source's)."""
+    b = sk.bones
+    lengths = np.linalg.norm(pos[:, b[:, 0]] - pos[:, b[:, 1]], axis=-1).mean(axis=0)
+    return [float(v) for v in size_factors(src, sk, lengths)]
+
+
+def body_radii(cfg: dict[str, Any], names: list[str], parents: np.ndarray
+               ) -> tuple[list[float], bool]:  # fmt: skip
+    """The capsule radius of each joint's bone to its parent at the source's size (metres)
+    that the penetration metric uses (``metrics.capsule_radius`` where set, else the skeleton
+    config's), and whether every bone has one (else nothing is coloured as interpenetrating:
+    the metric has no radius either)."""
+    skel = cfg.get("skeleton", {}) or {}
+    radius = (cfg.get("metrics", {}) or {}).get("capsule_radius") or skel.get("capsule_radius")
+    bone_class = skel.get("bone_class") or {}
+    bones = [nm for nm, p in zip(names, parents, strict=True) if p >= 0]
+    complete = all(bone_class.get(nm) in (radius or {}) for nm in bones)
+    return [float(r) for r in joint_radii(bone_class, radius or {}, names)], complete
 
 
 def view_data(run_dirs: list[str | Path]) -> dict[str, Any]:
@@ -132,7 +151,11 @@ def view_data(run_dirs: list[str | Path]) -> dict[str, Any]:
     for c in range(len(char_names)):
         js = _joint_indices(names, character, feet, c) if feet else []
         foot_sets.append(js or [j for j in range(len(names)) if character[j] == c])
-    panels = [{"label": "source", "method": "source", "dir": "", "summary": {}}]
+    parents = np.asarray(first["parents"], dtype=np.int64)
+    radii, coloured = body_radii(cfg, names, parents)
+    panels = [{"label": "source", "method": "source", "dir": "", "summary": {},
+               "body_scale": [1.0] * len(char_names)}]  # fmt: skip
+    sk = Skeletons(names, parents, character)
     arrays = [_b64(src)]
     for d, r in zip(dirs, runs, strict=True):
         m = r["metrics"]
@@ -144,6 +167,7 @@ def view_data(run_dirs: list[str | Path]) -> dict[str, Any]:
                 "method": method,
                 "dir": str(d),
                 "scales": m.get("scales"),
+                "body_scale": body_scales(r["positions"], src, sk),
                 "summary": {
                     k: m[k]
                     for k in (
@@ -172,10 +196,10 @@ def view_data(run_dirs: list[str | Path]) -> dict[str, Any]:
         "n_frames": int(src.shape[0]),
         "n_joints": int(src.shape[1]),
         "joint_names": names,
-        "parents": [int(p) for p in first["parents"]],
+        "parents": [int(p) for p in parents],
         "character": [int(c) for c in character],
         "character_names": char_names,
-        "colours": _character_colours(len(char_names)),
+        "colours": [character_colour(c) for c in range(len(char_names))],
         "method_colours": {k: v[1] for k, v in METHOD_STYLE.items() if v[1]},
         "floor": float(skel_cfg.get("floor_height", 0.0) or 0.0),
         "contact_pair": pair,
@@ -183,6 +207,16 @@ def view_data(run_dirs: list[str | Path]) -> dict[str, Any]:
         "contact_threshold": float(threshold),
         "contact_frame": contact_frame(src, np.asarray(names), character, contact),
         "feet": foot_sets,
+        # Bodies: the capsule radius of each joint's bone to its parent at the source's size
+        # (the penetration metric's), and the overlap (m) beyond the source's own closeness
+        # above which two characters' capsules are coloured as interpenetrating
+        # (metrics.penetration_depth; None: some bone has no radius, nothing is coloured).
+        "capsule_radius": radii,
+        "penetration_depth": float(
+            (cfg.get("metrics", {}) or {}).get("penetration_depth") or MetricsSpec.penetration_depth
+        )
+        if coloured
+        else None,
         "panels": panels,
         "arrays": arrays,
     }
