@@ -411,3 +411,21 @@ def test_without_merit_steps_backtracking_creeps(data_dir):
                       "method.merit=false")  # fmt: skip
     result, _ = solve(run, scene)
     assert result.stats["converged"] and result.stats["iterations"] > 50
+
+
+@pytest.mark.slow
+def test_the_close_handshake_converges_with_a_finer_continuation(data_dir, tmp_path):
+    """handshake with the characters moved together until their capsules overlap, A at 2.0x
+    (stress variant close2): with 10 morph steps the final step stalls (bone error 1.1e-3
+    after 100 linearisations); solved again with 20 it converges. The knees fold to get there
+    (the stress corpus' knee test fails on this case: +14.8 deg on average)."""
+    import json
+
+    from mcmr.experiments.pipeline import run_to_dir
+
+    run = compose_run_config(f"data_dir={data_dir}", "sequence=handshake", "+variant=close2",
+                             "method=mcmr")  # fmt: skip
+    run_to_dir(run, tmp_path / "job")
+    m = json.loads((tmp_path / "job" / "metrics.json").read_text())
+    assert m["converged"] and m["bone_err_max"] < 1e-6
+    assert (m["morph_steps"], m["morph_steps_used"]) == (10, 20)

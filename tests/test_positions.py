@@ -21,30 +21,43 @@ def _positions_of(bvh_path, out):
     return write_positions(out, pos, data.names, data.parents, data.fps, data.is_end_site), pos
 
 
-@pytest.mark.realdata
-def test_a_positions_file_retargets_to_the_bvh_result(data_dir, tmp_path):
-    """The high_five pair written as positions (every joint, the file's units, 120 fps, the
-    T-pose row kept) and read with the same sequence settings: mcmr at A 2.0x gives the BVH
-    run's positions to 1e-6 m."""
+HIGH_FIVE_MCMR = ("sequence=high_five", "method=mcmr", "target.scales=[2.0,1.0]")
+
+
+def _solved(data_dir, *extra):
     from mcmr.experiments.compose import compose_run_config
     from mcmr.experiments.pipeline import load_scene, solve
 
+    run = compose_run_config(f"data_dir={data_dir}", *HIGH_FIVE_MCMR, *extra)
+    scene = load_scene(run.sequence, run.skeleton, run.data_dir)
+    return scene, solve(run, scene)[0]
+
+
+@pytest.fixture(scope="module")
+def bvh_result(data_dir):
+    """high_five from its BVH files, mcmr at A 2.0x: what the positions files must give."""
+    return _solved(data_dir)
+
+
+def _same_as_bvh(data_dir, bvh_result, files: dict, atol_scene: float) -> None:
+    s_bvh, r_bvh = bvh_result
+    s, r = _solved(data_dir, *(f"sequence.characters.{c}.file={f}" for c, f in files.items()))
+    assert s.joint_names == s_bvh.joint_names and s.n_frames == s_bvh.n_frames == 116
+    np.testing.assert_allclose(s.positions, s_bvh.positions, atol=atol_scene)
+    assert r.stats["converged"]
+    np.testing.assert_allclose(r.positions, r_bvh.positions, atol=1e-6)
+
+
+@pytest.mark.realdata
+def test_a_positions_file_retargets_to_the_bvh_result(data_dir, bvh_result, tmp_path):
+    """The high_five pair written as positions (every joint, the file's units, 120 fps, the
+    T-pose row kept) and read with the same sequence settings: mcmr at A 2.0x gives the BVH
+    run's positions to 1e-6 m."""
     files = {}
     for c, name in ((0, "20_11"), (1, "21_11")):
         files[c], _ = _positions_of(f"{data_dir}/cmu_cgspeed_mb2010/{name}.bvh",
                                     tmp_path / f"{name}.npz")  # fmt: skip
-    args = (f"data_dir={data_dir}", "sequence=high_five", "method=mcmr", "target.scales=[2.0,1.0]")
-    out = {}
-    for kind, extra in (("bvh", ()), ("npz", tuple(
-            f"sequence.characters.{c}.file={f}" for c, f in files.items()))):  # fmt: skip
-        run = compose_run_config(*args, *extra)
-        scene = load_scene(run.sequence, run.skeleton, run.data_dir)
-        out[kind] = (scene, solve(run, scene)[0])
-    (s_bvh, r_bvh), (s_npz, r_npz) = out["bvh"], out["npz"]
-    assert s_npz.joint_names == s_bvh.joint_names and s_npz.n_frames == s_bvh.n_frames == 116
-    np.testing.assert_allclose(s_npz.positions, s_bvh.positions, atol=1e-9)
-    assert r_npz.stats["converged"]
-    np.testing.assert_allclose(r_npz.positions, r_bvh.positions, atol=1e-6)
+    _same_as_bvh(data_dir, bvh_result, files, 1e-9)
 
 
 def _write(tmp_path, **over):
@@ -114,15 +127,16 @@ def test_not_an_npz_is_refused(tmp_path):
 
 
 def _added_pair(data_dir, tmp_path, name):
-    """The high_five pair as positions files, added as sequence ``name`` (the documented route:
-    ``mcmr sequence add``); returns the environment that finds it."""
+    """The high_five pair as positions files, A an .npz and B a .csv, added as sequence
+    ``name`` (the documented route: ``mcmr sequence add``); returns the environment that
+    finds it."""
     from helpers import mcmr
 
     (tmp_path / "pos").mkdir()
-    for f in ("20_11", "21_11"):
-        _positions_of(f"{data_dir}/cmu_cgspeed_mb2010/{f}.bvh", tmp_path / "pos" / f"{f}.npz")
+    _positions_of(f"{data_dir}/cmu_cgspeed_mb2010/20_11.bvh", tmp_path / "pos" / "20_11.npz")
+    _csv_of(f"{data_dir}/cmu_cgspeed_mb2010/21_11.bvh", tmp_path / "pos" / "21_11.csv")
     env = {"MCMR_DATA_DIR": str(tmp_path), "MCMR_CONF_DIR": str(tmp_path / "conf")}
-    r = mcmr("sequence", "add", name, "pos/20_11.npz", "pos/21_11.npz", "--unit", "0.056444",
+    r = mcmr("sequence", "add", name, "pos/20_11.npz", "pos/21_11.csv", "--unit", "0.056444",
              "--fps", "60", "--drop-first-frame", env=env)  # fmt: skip
     assert r.returncode == 0, r.stderr
     return env
@@ -130,7 +144,9 @@ def _added_pair(data_dir, tmp_path, name):
 
 @pytest.mark.realdata
 def test_sequence_add_and_run_take_positions_files(data_dir, tmp_path):
-    """The documented route for a positions capture: ``mcmr sequence add`` then ``mcmr run``."""
+    """The documented route for a positions capture: ``mcmr sequence add`` then ``mcmr run``
+    (.npz and .csv: every registered reader's suffix); an unknown suffix is refused naming the
+    ones it knows."""
     import json
 
     from helpers import mcmr
@@ -142,6 +158,8 @@ def test_sequence_add_and_run_take_positions_files(data_dir, tmp_path):
     assert r.returncode == 0, r.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["n_frames"] == 20 and m["converged"] and m["bone_err_max"] < 1e-6
+    r = mcmr("sequence", "add", "other", "a.fbx", env=env)
+    assert r.returncode != 0 and "a.fbx: not a motion file (.amc, .bvh, .csv, .npz)" in r.stderr
 
 
 @pytest.mark.realdata
@@ -229,26 +247,12 @@ def _csv_of(bvh_path, out, shuffle: bool = True):
 
 
 @pytest.mark.realdata
-def test_a_positions_csv_retargets_to_the_bvh_result(data_dir, tmp_path):
+def test_a_positions_csv_retargets_to_the_bvh_result(data_dir, bvh_result, tmp_path):
     """The high_five pair as CSV (rows shuffled, the rate from time_s): the same scene as the
     BVH files and mcmr at A 2.0x gives the BVH run's positions to 1e-6 m."""
-    from mcmr.experiments.compose import compose_run_config
-    from mcmr.experiments.pipeline import load_scene, solve
-
     files = {c: _csv_of(f"{data_dir}/cmu_cgspeed_mb2010/{name}.bvh", tmp_path / f"{name}.csv")
              for c, name in ((0, "20_11"), (1, "21_11"))}  # fmt: skip
-    args = (f"data_dir={data_dir}", "sequence=high_five", "method=mcmr", "target.scales=[2.0,1.0]")
-    out = {}
-    for kind, extra in (("bvh", ()), ("csv", tuple(
-            f"sequence.characters.{c}.file={f}" for c, f in files.items()))):  # fmt: skip
-        run = compose_run_config(*args, *extra)
-        scene = load_scene(run.sequence, run.skeleton, run.data_dir)
-        out[kind] = (scene, solve(run, scene)[0])
-    (s_bvh, r_bvh), (s_csv, r_csv) = out["bvh"], out["csv"]
-    assert s_csv.joint_names == s_bvh.joint_names and s_csv.n_frames == s_bvh.n_frames == 116
-    np.testing.assert_allclose(s_csv.positions, s_bvh.positions, atol=1e-8)
-    assert r_csv.stats["converged"]
-    np.testing.assert_allclose(r_csv.positions, r_bvh.positions, atol=1e-6)
+    _same_as_bvh(data_dir, bvh_result, files, 1e-8)
 
 
 def _csv(tmp_path, text: str):
@@ -378,28 +382,3 @@ def test_a_one_character_export_csv_reads_back_as_positions(tmp_path):
     assert d.names == ("Hips", "Knee", "Foot") and list(d.parents) == [-1, 0, 1]
     assert d.fps == pytest.approx(25.0)
     np.testing.assert_allclose(d.positions, pos, atol=1e-8)
-
-
-@pytest.mark.realdata
-def test_sequence_add_and_run_take_positions_csvs(data_dir, tmp_path):
-    """``mcmr sequence add`` takes .csv files (every registered reader's suffix) and the run
-    solves; an unknown suffix is refused naming the ones it knows."""
-    import json
-
-    from helpers import mcmr
-
-    (tmp_path / "pos").mkdir()
-    for f in ("20_11", "21_11"):
-        _csv_of(f"{data_dir}/cmu_cgspeed_mb2010/{f}.bvh", tmp_path / "pos" / f"{f}.csv")
-    env = {"MCMR_DATA_DIR": str(tmp_path), "MCMR_CONF_DIR": str(tmp_path / "conf")}
-    r = mcmr("sequence", "add", "csv_pair", "pos/20_11.csv", "pos/21_11.csv", "--unit",
-             "0.056444", "--fps", "60", "--drop-first-frame", env=env)  # fmt: skip
-    assert r.returncode == 0, r.stderr
-    out = tmp_path / "run"
-    r = mcmr("run", "sequence=csv_pair", "method=mcmr", "sequence.stop=40",
-             f"hydra.run.dir={out}", env=env)  # fmt: skip
-    assert r.returncode == 0, r.stderr
-    m = json.loads((out / "metrics.json").read_text())
-    assert m["n_frames"] == 20 and m["converged"] and m["bone_err_max"] < 1e-6
-    r = mcmr("sequence", "add", "other", "a.fbx", env=env)
-    assert r.returncode != 0 and "a.fbx: not a motion file (.amc, .bvh, .csv, .npz)" in r.stderr

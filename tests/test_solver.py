@@ -236,6 +236,28 @@ def test_non_convergence_is_reported(scene):
     assert r.stats["converged"] is False and r.stats["bone_err_max"] > cfg.tol
 
 
+def test_a_finer_continuation_where_k_morph_steps_do_not_converge(scene):
+    """solver.morph_refinements: one morph step to A at 2.5x with 5 final linearisations does
+    not converge; solved again with 2, 4, then 8 steps it does, every attempt's linearisations
+    counted. Where k steps converge, nothing changes (bit for bit)."""
+    lengths = target_lengths(scene, [2.5, 1.0])
+    m = get_method("srp_wos")
+    with pytest.raises(ConvergenceError, match="did not converge"):
+        retarget(scene, lengths, m, None, SolverConfig(morph_steps=1, max_iter=5,
+                                                       morph_refinements=0))  # fmt: skip
+    with pytest.raises(ConvergenceError, match=r"with 4 morph steps, refined from 1"):
+        retarget(scene, lengths, m, None, SolverConfig(morph_steps=1, max_iter=5))  # 2: 1, 2, 4
+    r = retarget(scene, lengths, m, None, SolverConfig(morph_steps=1, max_iter=5,
+                                                       morph_refinements=4))  # fmt: skip
+    assert r.stats["converged"] and r.stats["bone_err_max"] < 1e-6
+    assert r.stats["morph_steps_used"] == 8 and r.stats["morph_steps"] == 1
+    assert r.stats["iterations"] >= 5 + 6 + 8 + 8  # the attempts with 1, 2 and 4 steps too
+    assert len(r.stats["step_bone_err"]) == 1
+    a = retarget(scene, lengths, m, None, SolverConfig(morph_refinements=0))
+    b = retarget(scene, lengths, m, None, SolverConfig())
+    assert b.stats["morph_steps_used"] == 10 and np.array_equal(a.positions, b.positions)
+
+
 def test_singular_system_is_an_error():
     s = ReferenceSolver()
     s.prepare(sp.csc_matrix((6, 6)))  # no energy at all: nothing pins x

@@ -221,7 +221,7 @@ def retarget(
     else:
         sol, extra = solve_scene(inputs), {}
     t_ret = time.perf_counter() - t0
-    ok = sol.bone_err < cfg.tol and sol.kkt < cfg.kkt_tol and sol.feasible
+    ok = sol.converged(cfg.tol, cfg.kkt_tol)
     if extra:  # windows: blending re-projects the bones; stationarity is each window's
         ok = sol.bone_err < cfg.tol
     stats = base_stats(scene, t_pre, t_ret, sol.iterations, sol.bone_err, ok)
@@ -230,6 +230,7 @@ def retarget(
         solver=sol.solver,
         linear_iterations=sol.linear_iterations,
         morph_steps=cfg.morph_steps,
+        morph_steps_used=sol.morph_steps or cfg.morph_steps,
         independent_groups=sol.groups,
         kkt_residual=sol.kkt,
         constraint_violation=sol.violation,
@@ -239,6 +240,9 @@ def retarget(
         step_bone_err=[float(e) for e in sol.step_errors],
     )
     if not ok and raise_on_failure:
+        used = sol.morph_steps or cfg.morph_steps
+        refined = f" (with {used} morph steps, refined from {cfg.morph_steps})" if (
+            used != cfg.morph_steps) else ""  # fmt: skip
         err = relative_bone_error(sol.x, scene.bones, lengths)
         f, b = np.unravel_index(int(np.argmax(err)), err.shape)
         child = scene.bones[b, 0]
@@ -248,8 +252,8 @@ def retarget(
         )
         raise ConvergenceError(
             f"the outer iteration did not converge after {cfg.max_iter} iterations at the final "
-            f"step: relative bone error {sol.bone_err:.3g} (tol {cfg.tol:g}; {where}), KKT "
-            f"residual {sol.kkt:.3g} (solver.kkt_tol {cfg.kkt_tol:g}), contact/floor/collision "
+            f"step{refined}: relative bone error {sol.bone_err:.3g} (tol {cfg.tol:g}; {where}), "
+            f"KKT residual {sol.kkt:.3g} (solver.kkt_tol {cfg.kkt_tol:g}), contact/floor/collision "
             f"violation {sol.violation:.3g} m"
             + (f"; {sol.diagnosis}" if sol.diagnosis else "")
             + " (raise solver.max_iter? contradictory contacts?)",

@@ -12,6 +12,7 @@ are within ``tol``, every constraint is met to ``VIOLATION_TOL`` and the iterate
 from __future__ import annotations
 
 import copy
+import dataclasses
 import logging
 
 import numpy as np
@@ -90,6 +91,50 @@ def _backtrack(x, xn, err, prev, bones, lengths, min_step: float = 1.0 / 16):
 
 
 def solve_problem(problem: Problem, cfg: SolverConfig) -> Solution:
+    """Solve one connected problem (:func:`solve_once`); where the final step does not
+    converge, or the iteration diverges, solve it again from its start with twice the morph
+    steps, up to ``cfg.morph_refinements`` times (a finer continuation from the source to the
+    target lengths: each step's single linearisation then starts nearer its answer). The
+    result's ``morph_steps`` says which k it took, its ``iterations`` count every attempt's
+    linearisations, and its ``step_errors`` are those after each of the configured k steps'
+    ends."""
+    k = cfg.morph_steps
+    try:
+        sol, failure = solve_once(problem, cfg), None
+    except LinearSolveError:
+        raise
+    except SolverError as e:  # diverged
+        if cfg.morph_refinements == 0:
+            raise
+        sol, failure = None, e
+    spent = 0  # linearisations of the attempts given up
+    for _ in range(cfg.morph_refinements):
+        if sol is not None and sol.converged(cfg.tol, cfg.kkt_tol):
+            break
+        spent += sol.iterations if sol is not None else 0
+        k *= 2
+        why = str(failure) if sol is None else (
+            f"bone error {sol.bone_err:.3g}, KKT residual {sol.kkt:.3g}"
+            + ("" if sol.feasible else ", constraints violated")
+        )  # fmt: skip
+        log.info("not converged with %d morph steps (%s): solving again with %d",
+                 k // 2, why, k)  # fmt: skip
+        try:
+            sol, failure = solve_once(problem, dataclasses.replace(cfg, morph_steps=k)), None
+        except LinearSolveError:
+            raise
+        except SolverError as e:
+            sol, failure = None, e
+    if sol is None:
+        raise failure
+    sol.iterations += spent
+    if k != cfg.morph_steps:  # the error after each configured step's end
+        sol.step_errors = sol.step_errors[k // cfg.morph_steps - 1 :: k // cfg.morph_steps]
+    sol.morph_steps = k
+    return sol
+
+
+def solve_once(problem: Problem, cfg: SolverConfig) -> Solution:
     """Run the morph steps on one connected problem. With ``solver.kind=auto`` the schur
     solver runs, and where it cannot solve a linearisation (an energy that does not pin every
     motion alone, dependent rows, conjugate gradients that do not converge) the exact banded

@@ -43,6 +43,8 @@ class Solution:
         feasible: every constraint holds to its own tolerance (``Constraint.tolerance``).
         diagnosis: where the final step did not converge, why in words (violated constraints,
             what holds the worst frame; :func:`mcmr.optimize.optimizer.diagnose`).
+        morph_steps: the morph steps the solution took (``solver.morph_steps``, or a multiple
+            of it after ``solver.morph_refinements``; the most over parts).
     """
 
     x: np.ndarray
@@ -57,6 +59,11 @@ class Solution:
     linear_iterations: int = 0
     feasible: bool = True
     diagnosis: str = ""
+    morph_steps: int = 0
+
+    def converged(self, tol: float, kkt_tol: float) -> bool:
+        """Bones within ``tol``, stationary (KKT residual below ``kkt_tol``) and feasible."""
+        return self.bone_err < tol and self.kkt < kkt_tol and self.feasible
 
     @staticmethod
     def combine(parts: list[Solution], x: np.ndarray) -> Solution:
@@ -74,4 +81,5 @@ class Solution:
             linear_iterations=sum(p.linear_iterations for p in parts),
             feasible=all(p.feasible for p in parts),
             diagnosis="; ".join(p.diagnosis for p in parts if p.diagnosis),
+            morph_steps=max(p.morph_steps for p in parts),
         )

@@ -28,6 +28,10 @@ class SolverConfig:
             once, constraints by PCG), 'reference' (full KKT), or 'auto' (the config
             default: schur, with banded taking over where schur cannot solve).
         morph_steps: k, equal steps from source to target bone lengths.
+        morph_refinements: where the final step does not converge (or the iteration
+            diverges) with k steps, the problem is solved again from its start with 2k steps,
+            then 4k, ... at most this many times (0: never). A finer continuation, not more
+            iterations: a clip that converges with k steps is solved exactly as with 0.
         w_acc: acceleration weight (paper: 0.2), on per-frame differences in metres by default.
         acceleration: 'absolute' (penalise output acceleration) or 'relative' (penalise deviation
             from the source's acceleration).
@@ -60,6 +64,7 @@ class SolverConfig:
 
     kind: str = "auto"
     morph_steps: int = 10
+    morph_refinements: int = 2
     w_acc: float = 0.2
     acceleration: str = "absolute"
     acceleration_units: str = "per_frame"
@@ -82,6 +87,7 @@ class SolverConfig:
         checks = [
             ("kind", self.kind in SOLVER_KINDS, f"one of {SOLVER_KINDS}"),
             ("morph_steps", self.morph_steps >= 1, "an integer >= 1"),
+            ("morph_refinements", 0 <= self.morph_refinements <= 6, "an integer in [0, 6]"),
             ("w_acc", np.isfinite(self.w_acc) and self.w_acc >= 0, "a number >= 0"),
             (
                 "acceleration",

@@ -86,15 +86,16 @@ def character_sources(run: RunConfig, z: dict) -> list[SourceFrames]:
 
 
 def joint_radii(bone_class: Mapping[str, str], capsule_radius: Mapping[str, float],
-                names) -> np.ndarray:  # fmt: skip
+                names, parents) -> np.ndarray:  # fmt: skip
     """(m,) capsule radius of each joint's bone to its parent (metres, at the source's size):
     ``capsule_radius`` of the joint's ``bone_class`` (the skeleton config's: the radii the
-    method uses); :data:`DEFAULT_RADIUS` (logged) for a joint with none."""
+    method uses); :data:`DEFAULT_RADIUS` for a bone with none (logged; a root has no bone)."""
     out, missing = [], []
-    for nm in names:
+    for nm, p in zip(names, parents, strict=True):
         r = capsule_radius.get(bone_class.get(str(nm), ""))
         if r is None:
-            missing.append(str(nm))
+            if p >= 0:
+                missing.append(str(nm))
             r = DEFAULT_RADIUS
         out.append(float(r))
     if missing:
@@ -147,7 +148,10 @@ def export_run(
                     positions=z["positions"][:, mine],
                     src=src,
                     radius=joint_radii(
-                        run.skeleton.bone_class, run.skeleton.capsule_radius, z["joint_names"][mine]
+                        run.skeleton.bone_class,
+                        run.skeleton.capsule_radius,
+                        z["joint_names"][mine],
+                        src.motion.skeleton.parents,
                     ),  # fmt: skip
                     colour=character_colour(c),
                 )

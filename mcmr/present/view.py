@@ -106,7 +106,7 @@ def body_radii(cfg: dict[str, Any], names: list[str], parents: np.ndarray
     bone_class = skel.get("bone_class") or {}
     bones = [nm for nm, p in zip(names, parents, strict=True) if p >= 0]
     complete = all(bone_class.get(nm) in (radius or {}) for nm in bones)
-    return [float(r) for r in joint_radii(bone_class, radius or {}, names)], complete
+    return [float(r) for r in joint_radii(bone_class, radius or {}, names, parents)], complete
 
 
 def view_data(run_dirs: list[str | Path]) -> dict[str, Any]:
