@@ -314,6 +314,31 @@ def test_approach_variant_overlaps_and_exports(data_dir, tmp_path):
     assert len(srcs) == 2
 
 
+def test_lying_variant_lays_the_partner_on_the_floor(data_dir):
+    """+variant=lying2: B's file rewritten lying (its head as low as its hips, its lowest point
+    on the floor on every frame), A the source's; the skeleton still fits B (no other rig)."""
+    run, scene = _run(data_dir, "sequence=handshake", "+variant=lying2")
+    plain, pscene = _run(data_dir, "sequence=handshake", "+variant=a2")
+    b = scene.character == 1
+    np.testing.assert_allclose(scene.positions[:, ~b], pscene.positions[:, ~b], atol=1e-6)
+    names = np.array(scene.joint_names)
+    head, hips = (np.flatnonzero(b & (names == n))[0] for n in ("Head", "Hips"))
+    assert np.abs(scene.positions[:, head, 1] - scene.positions[:, hips, 1]).max() < 0.35
+    low = scene.positions[:, b, 1].min(axis=1)
+    assert low.max() - low.min() < 0.03 and abs(low.mean() - pscene.positions[:, b, 1].min()) < 0.03
+    assert not scene.characters[1].inferred
+    # laid down away from A: B's head further from A's root than B's hips, on every frame
+    ra = scene.roots[0]
+    g = [0, 2]
+    away = np.linalg.norm(scene.positions[:, head, g] - scene.positions[:, ra, g], axis=1)
+    near = np.linalg.norm(scene.positions[:, hips, g] - scene.positions[:, ra, g], axis=1)
+    assert (away > near + 0.3).all()
+    np.testing.assert_allclose(
+        scene.source_lengths[scene.bone_character == 1],
+        pscene.source_lengths[pscene.bone_character == 1], atol=1e-6,
+    )  # fmt: skip
+
+
 def test_skeleton_auto_on_asf_is_cmu_mb(data_dir):
     run, scene = _run(data_dir, "sequence=high_five_asf")
     auto, ascene = _run(data_dir, "sequence=high_five_asf", "skeleton=auto")

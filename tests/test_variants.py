@@ -97,6 +97,33 @@ def test_smpl_like_exact(clip, orig, tmp_path):
     assert k == 22 and err <= TOL
 
 
+def test_lie_down_is_the_pose_turned_onto_the_floor(clip, tmp_path):
+    """Every frame the source's pose turned a quarter about X through the root, the root's
+    horizontal path kept, the lowest point (end sites included) at the source's median lowest
+    point; the written file reads back to it (1e-6 m)."""
+    d = V.drop_first_row(read_bvh(clip))
+    v = V.lie_down(d, (0.6, 0.8))
+    src, out = _fk(d, CMU), _fk(v, CMU)
+    root = int(np.flatnonzero(d.parents < 0)[0])
+    R = V.lying_turn((0.6, 0.8)).as_matrix()
+    np.testing.assert_allclose(R @ [0, 1, 0], [0.6, 0, 0.8], atol=1e-12)  # up -> the head's way
+    want = (src - src[:, root : root + 1]) @ R.T
+    np.testing.assert_allclose(out - out[:, root : root + 1], want, rtol=0, atol=TOL)
+    np.testing.assert_allclose(out[:, root, [0, 2]], src[:, root, [0, 2]], rtol=0, atol=TOL)
+    low = out[..., 1].min(axis=1)
+    np.testing.assert_allclose(low, np.median(src[..., 1].min(axis=1)), rtol=0, atol=TOL)
+    # lying: the head is as low as the hips (within a body's depth), not a body's height above
+    head = list(d.names).index("Head")
+    assert np.abs(out[:, head, 1] - out[:, root, 1]).max() < 0.35
+    assert (src[:, head, 1] - src[:, root, 1]).min() > 0.4
+    # the body's up (hips to head) points along the head's direction, horizontally
+    up = out[:, head] - out[:, root]
+    assert (up[:, 0] * 0.6 + up[:, 2] * 0.8).min() > 0.3
+    m = _write_load(tmp_path, v, LoadOptions(unit=CMU), "lying.bvh")
+    j = [list(v.names).index(n) for n in m.skeleton.names]
+    np.testing.assert_allclose(m.positions, out[:, j], rtol=0, atol=TOL)
+
+
 def test_lab_like_exact(clip, orig, tmp_path):
     data = V.drop_first_row(read_bvh(clip))
     v = V.lab_like(data)

@@ -3,7 +3,7 @@
 # (high_five, handshake, threat, the salsa excerpt) x every stress variant (conf/variant/: A at
 # 0.25-4x, B scaled instead, both scaled, 30 and 120 fps, Z-up metres, the SMPL-like and
 # lab-like rigs of A read with no skeleton config, the characters moved together until their
-# capsules overlap, no scaling at all) x mcmr and DB-WS (for the time ratio).
+# capsules overlap, no scaling at all, B lying on the floor) x mcmr and DB-WS (for the time ratio).
 # Run: mcmr run -m experiment=stress   (then: mcmr report outputs/stress/<time>)
 experiment_name: stress
 hydra:
@@ -12,5 +12,5 @@ hydra:
   sweeper:
     params:
       sequence: high_five,handshake,threat,salsa
-      +variant: a0.25,a0.5,a1,a2,a3,a4,b2,b0.5,ab2,ab_mixed,fps30,fps120,zup,smpl2,smpl0.5,lab2,lab0.5,close2,close0.5
+      +variant: a0.25,a0.5,a1,a2,a3,a4,b2,b0.5,ab2,ab_mixed,fps30,fps120,zup,smpl2,smpl0.5,lab2,lab0.5,close2,close0.5,lying1,lying2,lying0.5
       method: mcmr,db_ws

@@ -138,16 +138,20 @@ class VariantConfig:
             (:func:`mcmr.experiments.pipeline.approach_shift`); applied as the character's
             ``offset``.
         approach_overlap: metres.
+        lying: the last character's file rewritten lying on the floor (turned a quarter about
+            the horizontal X axis through its root on every frame, its lowest point on the
+            floor: :func:`mcmr.experiments.variants.lie_down`).
     """
 
     rig: str | None = None
     z_up_metres: bool = False
     approach: bool = False
     approach_overlap: float = 0.02
+    lying: bool = False
 
     @property
     def active(self) -> bool:
-        return bool(self.rig or self.z_up_metres or self.approach)
+        return bool(self.rig or self.z_up_metres or self.approach or self.lying)
 
     def validate(self) -> None:
         if self.rig is not None and self.rig not in VARIANT_RIGS:

@@ -160,23 +160,31 @@ def variant_sequence(seq: SequenceConfig, data_dir: str | None) -> SequenceConfi
     from mcmr.experiments.variants import make_variant
 
     v = seq.variant
-    if not (v.rig or v.z_up_metres):
+    if not (v.rig or v.z_up_metres or v.lying):
         return seq
     chars = []
+    last = len(seq.characters) - 1
+    head = lying_head(seq, data_dir) if v.lying else None
     for i, c in enumerate(seq.characters):
         path = locate(c.file, data_dir, key=f"sequence.characters[{c.name}].file")
         if path.suffix.lower() != ".bvh":
             raise ConfigError(f"sequence.variant: {path} is not a BVH file (variants need BVH)")
         rig = v.rig if i == 0 else None
+        lying = head if i == last else None
         unit = c.unit or seq.unit
         drop = seq.drop_first_frame if c.drop_first_frame is None else c.drop_first_frame
         h = hashlib.sha256(path.read_bytes())
         h.update(f"|{VARIANTS_VERSION}|{rig}|{v.z_up_metres}|{unit}|{drop}".encode())
+        if lying is not None:
+            h.update(f"|lying {lying[0]:.6f} {lying[1]:.6f}".encode())
         name = h.hexdigest()[:16]
         out = variant_cache_dir() / f"{path.stem}_{rig or 'same'}_{name}.bvh"
         if not out.is_file():
             out.parent.mkdir(parents=True, exist_ok=True)
-            make_variant(path, out, rig=rig, z_up_metres=v.z_up_metres, unit=unit, drop_t_pose=drop)
+            make_variant(
+                path, out, rig=rig, z_up_metres=v.z_up_metres, unit=unit, drop_t_pose=drop,
+                lying=lying,
+            )  # fmt: skip
         over: dict[str, Any] = {"file": str(out), "drop_first_frame": False}
         if v.z_up_metres:
             over.update(unit=1.0, up_axis="z")
@@ -187,8 +195,24 @@ def variant_sequence(seq: SequenceConfig, data_dir: str | None) -> SequenceConfi
 
         names = SMPL_LIKE_RENAME if v.rig == "smpl_like" else LAB_LIKE_RENAME
         contact = [names.get(contact[0], contact[0]), *contact[1:]]
-    rest = dataclasses.replace(v, rig=None, z_up_metres=False)  # written out: only approach left
+    rest = dataclasses.replace(v, rig=None, z_up_metres=False, lying=False)  # only approach left
     return dataclasses.replace(seq, characters=chars, contact=contact, variant=rest)
+
+
+def lying_head(seq: SequenceConfig, data_dir: str | None) -> tuple[float, float]:
+    """The horizontal direction (x, z) in which the last character of ``seq`` is laid down
+    (``sequence.variant.lying``): away from the others, from their mean root position to its
+    own (over each file's frames, metres); -z where they coincide."""
+    from mcmr.experiments.variants import mean_root_path
+
+    mean = []
+    for c in seq.characters:
+        path = locate(c.file, data_dir, key=f"sequence.characters[{c.name}].file")
+        unit = c.unit or seq.unit
+        mean.append(mean_root_path(path) * unit + np.asarray(c.offset or [0.0, 0.0, 0.0])[[0, 2]])
+    d = mean[-1] - np.mean(mean[:-1], axis=0) if len(mean) > 1 else np.zeros(2)
+    norm = float(np.linalg.norm(d))
+    return (0.0, -1.0) if norm < 1e-6 else (float(d[0] / norm), float(d[1] / norm))
 
 
 def resolved_sequence(

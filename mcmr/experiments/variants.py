@@ -6,7 +6,8 @@ round-off, and to the 1e-8 digits :func:`bvh_text` writes). They build test inpu
 was not built on from the shipped CMU cgspeed clips (31 joints + 7 end sites, 120 fps, CMU units,
 +Y up; see ``SOURCES.md`` section 2): an SMPL-like 22-joint rig (:func:`smpl_like`), a 27-joint
 lab rig (:func:`lab_like`), metres Z-up (:func:`to_units_and_up`), another frame rate
-(:func:`resample`); :func:`make_variant` chains them and writes the file.
+(:func:`resample`), a body lying on the floor (:func:`lie_down`); :func:`make_variant` chains
+them and writes the file.
 
 Lengths are in the data's file units unless a function says otherwise; angles in degrees; the
 rotation convention is the reader's (channels applied intrinsically in the listed order, see
@@ -25,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mcmr.body.kinematics import resample_transforms
+from mcmr.body.kinematics import forward_kinematics, resample_transforms
 from mcmr.core.conventions import CMU_UNIT_M, UP_AXES, check_choice, to_canonical
 from mcmr.core.errors import BvhError, ConfigError
 from mcmr.io.atomic import atomic_write_text
@@ -603,6 +604,61 @@ def resample(data: BvhData, fps: float) -> BvhData:
     return _build(nodes, dataclasses.replace(data, frames=np.zeros((n, 0))), 1.0 / fps)
 
 
+def lying_turn(head: Sequence[float] = (0.0, -1.0)) -> Rotation:
+    """The quarter turn of :func:`lie_down`: about the horizontal axis that takes +Y (the body's
+    up) to the horizontal direction ``head`` = (x, z) (normalised)."""
+    d = np.array([head[0], 0.0, head[1]], dtype=np.float64)
+    norm = np.linalg.norm(d)
+    if not (np.isfinite(norm) and norm > 1e-9):
+        raise ConfigError(f"lying: the head direction must be a horizontal vector, got {head!r}")
+    axis = np.cross([0.0, 1.0, 0.0], d / norm)
+    return Rotation.from_rotvec(0.5 * np.pi * axis)
+
+
+def lie_down(data: BvhData, head: Sequence[float] = (0.0, -1.0)) -> BvhData:
+    """``data`` lying on the floor: on every frame the body is turned by :func:`lying_turn`
+    about its root, its up pointing along the horizontal direction ``head`` = (x, z), and moved
+    vertically so that its lowest joint or end site is at the source's usual floor contact (the
+    median over frames of its lowest point, file units; toe ends in a standing capture); the
+    root's horizontal path is kept. Rigid on every frame (bones and the pose are the source's),
+    the motion of the limbs kept relative to the root; a standing capture becomes one of a body
+    on its back or front (or side, by its heading) on the floor, as in floor exercises,
+    stretches and crawling. For a +Y up file (before :func:`to_units_and_up`)."""
+    R = lying_turn(head)
+    rot, trans = local_transforms(data)
+    n, J = data.n_frames, len(data.names)
+    pos, _ = forward_kinematics(data.parents, rot, trans)
+    level = float(np.median(pos[..., 1].min(axis=1)))
+    mats = rot.as_matrix().reshape(n, J, 3, 3)
+    nodes = _nodes(data)
+    for j in np.flatnonzero(data.parents < 0):
+        tree = _subtree(data, int(j))
+        rel = (pos[:, tree] - trans[:, j, None]) @ R.as_matrix().T  # (n, k, 3)
+        t = trans[:, j].copy()
+        t[:, 1] = level - rel[..., 1].min(axis=1)
+        _encode(nodes[j], R * Rotation.from_matrix(mats[:, j]), t)
+    return _build(nodes, data)
+
+
+def mean_root_path(path: str | Path) -> np.ndarray:
+    """(2,) the mean horizontal (x, z) position of the first root of the BVH file ``path`` over
+    its frames, file units (where :func:`lie_down` should not lay a body: its partner)."""
+    data = read_bvh(path)
+    _, trans = local_transforms(data)
+    root = int(np.flatnonzero(data.parents < 0)[0])
+    return trans[:, root][:, [0, 2]].mean(axis=0)
+
+
+def _subtree(data: BvhData, root: int) -> np.ndarray:
+    """Indices of ``root`` and every node below it (parents precede children)."""
+    inside = np.zeros(len(data.names), dtype=bool)
+    inside[root] = True
+    for j, p in enumerate(data.parents):
+        if p >= 0 and inside[p]:
+            inside[j] = True
+    return np.flatnonzero(inside)
+
+
 def drop_first_row(data: BvhData) -> BvhData:
     """``data`` without frame 0 (the T-pose the cgspeed converter adds). Raises
     :class:`BvhError` when no frame would be left."""
@@ -709,11 +765,14 @@ def make_variant(
     z_up_metres: bool = False,
     unit: float = CMU_UNIT_M,
     drop_t_pose: bool = True,
+    lying: Sequence[float] | None = None,
 ) -> Path:
     """Write a stress variant of the BVH file ``src`` to ``out``; returns ``out``.
 
     Steps, each exact (their order does not change the motion): drop row 0 (``drop_t_pose``,
-    the cgspeed T-pose), the rig (``'smpl_like'``, ``'lab_like'`` or None), metres Z-up
+    the cgspeed T-pose), the rig (``'smpl_like'``, ``'lab_like'`` or None), lying on the
+    floor (``lying``: the horizontal direction (x, z) its head points to, :func:`lie_down`;
+    None: standing), metres Z-up
     (``z_up_metres``, ``unit`` metres per file unit: read it back with ``LoadOptions(unit=1,
     up_axis='z')``), resampling to ``fps`` (None: keep the file's rate). Raises
     :class:`ConfigError` for an unknown rig, :class:`BvhError` for a file that cannot be read or
@@ -728,6 +787,8 @@ def make_variant(
         data = smpl_like(data)
     elif rig == "lab_like":
         data = lab_like(data, unit=unit)
+    if lying is not None:
+        data = lie_down(data, lying)
     if z_up_metres:
         data = to_units_and_up(data, unit, "z")
     if fps is not None:
