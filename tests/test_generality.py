@@ -441,7 +441,8 @@ def test_without_merit_steps_backtracking_creeps(data_dir):
 @pytest.mark.slow
 def test_the_close_handshake_converges_with_a_finer_continuation(data_dir, tmp_path):
     """handshake with the characters moved together until their capsules overlap, A at 2.0x
-    (stress variant close2): with 10 morph steps the final step stalls (bone error 1.1e-3
+    (stress variant close2), without held rows (``solver.hold_after=null``; with them it
+    converges at 10 steps): with 10 morph steps the final step stalls (bone error 1.1e-3
     after 100 linearisations); solved again with 20 it converges. The knees fold to get there
     (the stress corpus' knee test fails on this case: +14.8 deg on average)."""
     import json
@@ -449,8 +450,31 @@ def test_the_close_handshake_converges_with_a_finer_continuation(data_dir, tmp_p
     from mcmr.experiments.pipeline import run_to_dir
 
     run = compose_run_config(f"data_dir={data_dir}", "sequence=handshake", "+variant=close2",
-                             "method=mcmr")  # fmt: skip
+                             "method=mcmr", "solver.hold_after=null")  # fmt: skip
     run_to_dir(run, tmp_path / "job")
     m = json.loads((tmp_path / "job" / "metrics.json").read_text())
     assert m["converged"] and m["bone_err_max"] < 1e-6
     assert (m["morph_steps"], m["morph_steps_used"]) == (10, 20)
+
+
+@pytest.mark.slow
+def test_held_rows_let_bodies_pressed_together_converge(data_dir):
+    """salsa with B lying on the floor and A at 2.0x (stress variant lying2): the giant's
+    planted foot presses on the partner's foot, and re-linearised collision rows come and go
+    every linearisation. With held rows from the 20th final linearisation (mcmr's default) it
+    converges at the configured 10 morph steps and keeps the motion; without them it does not
+    converge in 100 final linearisations."""
+    from mcmr.core.errors import ConvergenceError
+
+    run, scene = _run(data_dir, "sequence=salsa", "+variant=lying2", "method=mcmr",
+                      "solver.morph_refinements=0")  # fmt: skip
+    assert run.solver.hold_after == 20
+    result, lengths = solve(run, scene)
+    assert result.stats["converged"] and result.stats["bone_err_max"] < 1e-6
+    assert result.stats["iterations"] <= 60
+    q = quality_metrics(run, scene, result, lengths)
+    assert all(_accept(pd.Series({**result.stats, **q, "scales": "2,1"})).values())
+    off, _ = _run(data_dir, "sequence=salsa", "+variant=lying2", "method=mcmr",
+                  "solver.morph_refinements=0", "solver.hold_after=null")  # fmt: skip
+    with pytest.raises(ConvergenceError, match="did not converge after 100"):
+        solve(off, scene)

@@ -1,6 +1,7 @@
 """The schur solver's pieces: selected inversion of the banded factor, the exact two-frame
 blocks of the Schur system, partial rebuilds, the SPD inverse, and the collision broad phase."""
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -226,3 +227,64 @@ def test_collision_rows_stay_for_active_pairs_the_broad_phase_would_skip():
     block = con.rows(x, ctx, state)
     assert list(block.frames) == [2] and block.A.shape[0] == 1
     assert len(con.rows(x, ctx, con.new_state()).frames) == 0  # a new solve: none
+
+
+def test_held_collision_rows_stay_planes_until_they_let_the_capsules_overlap():
+    """After ``hold`` (a long final step, solver.hold_after): each pair's row is the plane it
+    was first handed out at, wherever the bodies move, unless the capsules then overlap by more
+    than the tolerance (the plane let them slide into each other): then the row is renewed at
+    the iterate. A row released twice stays active whatever its multiplier; before ``hold``
+    rows follow the iterate and one release takes a row out."""
+    from mcmr.energy.constraints import MAX_RELEASES
+
+    scene = _sticks_pushed_together()
+    radius = np.full(len(scene.bones), 0.05)
+    n = scene.n_frames
+    ctx = StepContext(1, 1, scene.source_lengths, np.ones(2), np.zeros((n, 2, 3)), np.ones(2))
+    con = CollisionConstraint(scene, radius)
+    K = len(con.ia)
+    a_joints = scene.character == 0
+    x0 = scene.positions.copy()
+    x0[:, a_joints, 0] += 0.02  # capsules just apart (0.14 m between axes, radii 0.1) ...
+    state = con.new_state()
+    state.on[:] = True  # ... every pair still held from earlier iterates
+    x1 = x0.copy()  # A slides along B and tilts: some pairs now overlap, others stay apart
+    x1[:, a_joints, 2] += 0.03
+    x1[:, np.flatnonzero(a_joints)[0], 0] -= 0.06
+
+    ref = copy.deepcopy(state)
+    con.hold(ref)
+    con.rows(x1, ctx, ref)  # every pair's row at x1
+    con.hold(state)
+    con.rows(x0, ctx, state)
+    at0 = {k: (a.copy(), r) for k, (a, r) in state.frozen.items()}
+    con.rows(x1, ctx, state)
+    g = con._geometry(x1, ctx, state.on)
+    overlap = dict(zip((g.f * K + g.k).tolist(), (g.rr - g.d).tolist(), strict=True))
+    renewed = kept = 0
+    for key, (a, r) in state.frozen.items():
+        if overlap[key] > con.tolerance:
+            np.testing.assert_array_equal(a, ref.frozen[key][0])
+            renewed += 1
+        else:
+            np.testing.assert_array_equal(a, at0[key][0])
+            assert r == at0[key][1]
+            kept += np.abs(a - ref.frozen[key][0]).max() > 1e-2  # x1's own row differs
+    assert renewed > 0 and kept > 0
+
+    # releases: every row's multiplier says release, MAX_RELEASES times, then once more
+    on_before = state.on.copy()
+    for _ in range(MAX_RELEASES):
+        con.rows(x0, ctx, state)
+        con.release(np.ones(len(state.last[0])), state)  # lam > 0 releases a '>=' row
+        assert not state.on[on_before].any()
+        state.on |= on_before  # the iterate violates them again
+    con.rows(x0, ctx, state)
+    con.release(np.ones(len(state.last[0])), state)
+    np.testing.assert_array_equal(state.on[on_before], True)  # held from now on
+
+    fresh = con.new_state()  # not held: a single release takes every row out
+    fresh.on[:] = True
+    con.rows(x0, ctx, fresh)
+    con.release(np.ones(len(fresh.last[0])), fresh)
+    assert not fresh.on.any()

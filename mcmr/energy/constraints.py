@@ -47,6 +47,11 @@ def plugin_constraint(key: str) -> type[Constraint]:
 
 RELEASE_EPS = 1e-9
 """A multiplier above this releases an inequality row (it pushes the solution into it)."""
+MAX_RELEASES = 2
+"""Where the optimiser counts releases (:attr:`ActiveSet.released`), a candidate released this
+often is held from then on: the linearised rows of two bodies pressed together (a giant's
+planted foot on its lying partner's toes) otherwise come and go every linearisation, and the
+final step cycles without converging."""
 
 PARALLEL_COS = 0.999
 """Rows of one frame closer than this in direction (cosine) count as one constraint."""
@@ -117,11 +122,19 @@ class ActiveSet:
         last: index arrays (into ``on``) of the candidates of the rows last handed out.
         owner: for each of those candidates, the row (of the rows handed out) standing for it
             where nearly parallel rows were merged (None: one row each).
+        released: how often each candidate has been released since the optimiser started
+            counting (None: not counting); one released :data:`MAX_RELEASES` times is held
+            from then on, whatever its multiplier (anti-cycling, ``solver.hold_after``).
+        frozen: where a constraint re-linearises its rows (collisions), each candidate's row
+            (over the frame's unknowns) and right-hand side as first handed out after
+            :meth:`Inequality.hold`, by flat candidate index (None: rows re-linearised).
     """
 
     on: np.ndarray
     last: tuple[np.ndarray, ...] = ()
     owner: np.ndarray | None = None
+    released: np.ndarray | None = None
+    frozen: dict[int, tuple[np.ndarray, float]] | None = None
 
 
 class Constraint:
@@ -178,13 +191,24 @@ class Inequality(Constraint):
         state.last, state.owner = last, owner
         return block
 
+    def hold(self, state: ActiveSet) -> None:
+        """From now on (a long final step, ``solver.hold_after``), count releases: a row
+        released :data:`MAX_RELEASES` times stays held (a second call keeps the counts)."""
+        if state.released is None:
+            state.released = np.zeros(state.on.shape, np.int64)
+
     def release(self, lam, state):
         if state.owner is not None:
             if not len(state.last[0]):
                 return
             lam = lam[state.owner]
         out = self.sign * lam > RELEASE_EPS
-        state.on[tuple(ix[out] for ix in state.last)] = False
+        idx = tuple(ix[out] for ix in state.last)
+        if state.released is not None:  # anti-cycling: a row released too often stays held
+            free = state.released[idx] < MAX_RELEASES
+            idx = tuple(ix[free] for ix in idx)
+            np.add.at(state.released, idx, 1)
+        state.on[idx] = False
 
 
 def _who(scene: Scene, j: int) -> str:
@@ -435,12 +459,39 @@ class CollisionConstraint(Inequality):
         ):
             for a in range(3):
                 np.add.at(A, (r, 3 * joint + a), coef * nrm[:, a])
+        rhs = rr
+        if state.frozen is not None:  # held: each pair's plane, renewed where it lets through
+            stale = rr - d[on] > self.tolerance
+            A, rhs = self._frozen_rows(state.frozen, f * len(self.ia) + k, A, rhs, stale)
         # Pairs of adjacent bones whose closest points sit at their shared joint give (nearly)
         # the same row with different radii: keep, per frame, the most demanding of rows that
         # are parallel to within PARALLEL_COS (they share its multiplier).
-        rhs = rr
         keep, owner = _distinct_rows(f, A, rhs)
         return self.hand_out(state, (f, k), RowBlock(f[keep], A[keep], rhs[keep]), owner)
+
+    def hold(self, state: ActiveSet) -> None:
+        """Besides counting releases, freeze each pair's row where it is first handed out from
+        now on: re-linearised every iteration, the rows of two bodies pressed together (their
+        normals and closest points moving a little each time) keep the bones from converging.
+        A frozen row is the plane the pair touched at; the final tests measure the capsules'
+        true distances."""
+        super().hold(state)
+        state.frozen = {}
+
+    @staticmethod
+    def _frozen_rows(frozen: dict, key: np.ndarray, A: np.ndarray, rhs: np.ndarray,
+                     stale: np.ndarray):  # fmt: skip
+        """Each pair's frozen row in place of its row at the iterate, and the iterate's row
+        frozen where the pair has none yet or is ``stale`` (its capsules overlap by more than
+        the tolerance: the plane lets the bodies slide into each other)."""
+        A, rhs = A.copy(), rhs.copy()
+        for i, kk in enumerate(key.tolist()):
+            row = frozen.get(kk)
+            if row is None or stale[i]:
+                frozen[kk] = (A[i].copy(), float(rhs[i]))
+            else:
+                A[i], rhs[i] = row
+        return A, rhs
 
     def violation(self, x, ctx):
         if not len(self.ia):

@@ -4,7 +4,11 @@ Per linearisation the bone lengths are linearised at the iterate, every constrai
 rows at the iterate, the linear solver solves the equality-constrained QP, inequality
 constraints take their multipliers back (active set), and a step that raised the bone error is
 shortened (backtracking), or, with ``method.merit``, judged by a merit function where
-backtracking would cut it hard (:mod:`mcmr.optimize.merit`). The final step stops when the bones
+backtracking would cut it hard (:mod:`mcmr.optimize.merit`). A final step that has not
+converged in ``solver.hold_after`` linearisations holds its inequality rows from then on
+(:meth:`mcmr.energy.constraints.Inequality.hold`: a row released twice stays, collision rows
+stay the planes they were first handed out at until the capsules overlap), so that an active
+set of bodies pressed together stops coming and going. The final step stops when the bones
 are within ``tol``, every constraint is met to ``VIOLATION_TOL`` and the iterate is stationary
 (relative KKT residual on the exact constraints below ``kkt_tol``).
 """
@@ -216,6 +220,10 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
                     sol = attempt(kept)
             lam_bones = sol.lam
             final_iters += int(ctx.last)
+            if ctx.last and final_iters == cfg.hold_after:  # anti-cycling from now on
+                for con, st in zip(problem.constraints, states, strict=True):
+                    if st is not None:
+                        con.hold(st)
             lam = np.zeros(keep.shape)
             f, e = np.nonzero(keep)
             lam[f, e] = sol.lam_extra[f, np.cumsum(keep, axis=1)[f, e] - 1]
@@ -235,6 +243,12 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
                 else:
                     xn, err = _backtrack(x, xn, err, ref, sc.bones, ctx.lengths)
             x, prev = xn, err
+            if ctx.last and log.isEnabledFor(logging.DEBUG):
+                log.debug(
+                    "final step, linearisation %d: bone error %.3g, rows %s%s", final_iters, err,
+                    {con.name: int(st.on.sum()) for con, st in zip(problem.constraints, states,
+                     strict=True) if st is not None}, " (sqp)" if curv is not None else "",
+                )  # fmt: skip
             if not np.isfinite(err) or err > DIVERGENCE_ERR:
                 raise SolverError(
                     f"the outer iteration diverged at morph step {s}/{cfg.morph_steps}, "

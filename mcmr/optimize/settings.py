@@ -57,6 +57,10 @@ class SolverConfig:
         fallback: with ``kind='auto'``, whether the banded solver may take over a problem
             schur cannot solve (the pipeline turns it off when banded's memory estimate exceeds
             ``limits.memory_gb``).
+        hold_after: in a final step not converged after this many linearisations, the
+            inequality rows (floor, lift, collisions) start counting their releases, and a row
+            released twice is held from then on (anti-cycling: an active set that comes and
+            goes every linearisation never converges; None: never).
         preconditioner: of the ``schur`` solver's conjugate gradients: 'pairs' (additive
             Schwarz over overlapping two-frame windows, exact blocks; default) or 'frame'
             (per-frame blocks with Q's own frame block; cheaper to build, more iterations).
@@ -82,6 +86,7 @@ class SolverConfig:
     inexact_rtol: float | None = 1e-5
     preconditioner: str = "pairs"
     fallback: bool = True
+    hold_after: int | None = 20
 
     def __post_init__(self) -> None:
         checks = [
@@ -113,6 +118,11 @@ class SolverConfig:
                 "preconditioner",
                 self.preconditioner in PRECONDITIONERS,
                 f"one of {PRECONDITIONERS}",
+            ),
+            (
+                "hold_after",
+                self.hold_after is None or self.hold_after >= 1,
+                "null or an integer >= 1",
             ),
             ("window", self.window is None or self.window >= 3, "null or an integer >= 3"),
             ("window_overlap", self.window_overlap >= 1, "an integer >= 1"),
