@@ -461,20 +461,17 @@ def test_the_close_handshake_converges_with_a_finer_continuation(data_dir, tmp_p
 def test_held_rows_let_bodies_pressed_together_converge(data_dir):
     """salsa with B lying on the floor and A at 2.0x (stress variant lying2): the giant's
     planted foot presses on the partner's foot, and re-linearised collision rows come and go
-    every linearisation. With held rows from the 20th final linearisation (mcmr's default) it
-    converges at the configured 10 morph steps and keeps the motion; without them it does not
-    converge in 100 final linearisations."""
-    from mcmr.core.errors import ConvergenceError
-
+    every linearisation. With held rows from the 20th final linearisation (the solver's
+    default) it converges at the configured 10 morph steps and keeps the motion (without them
+    it did not converge in 3 x 100 final linearisations at 10, 20 and 40 morph steps in the
+    661cf3b reproduce, and converged in another run: chaotic, so not asserted)."""
     run, scene = _run(data_dir, "sequence=salsa", "+variant=lying2", "method=mcmr",
                       "solver.morph_refinements=0")  # fmt: skip
     assert run.solver.hold_after == 20
     result, lengths = solve(run, scene)
     assert result.stats["converged"] and result.stats["bone_err_max"] < 1e-6
     assert result.stats["iterations"] <= 60
+    # stationary on the held rows; on the exact gradients 2.7e-4 (measured): the price
+    assert result.stats["kkt_residual"] < 1e-5 < result.stats["kkt_residual_exact"] < 1e-3
     q = quality_metrics(run, scene, result, lengths)
     assert all(_accept(pd.Series({**result.stats, **q, "scales": "2,1"})).values())
-    off, _ = _run(data_dir, "sequence=salsa", "+variant=lying2", "method=mcmr",
-                  "solver.morph_refinements=0", "solver.hold_after=null")  # fmt: skip
-    with pytest.raises(ConvergenceError, match="did not converge after 100"):
-        solve(off, scene)

@@ -255,6 +255,7 @@ def test_held_collision_rows_stay_planes_until_they_let_the_capsules_overlap():
     ref = copy.deepcopy(state)
     con.hold(ref)
     con.rows(x1, ctx, ref)  # every pair's row at x1
+    on_all = state.on.copy()
     con.hold(state)
     con.rows(x0, ctx, state)
     at0 = {k: (a.copy(), r) for k, (a, r) in state.frozen.items()}
@@ -271,20 +272,44 @@ def test_held_collision_rows_stay_planes_until_they_let_the_capsules_overlap():
             assert r == at0[key][1]
             kept += np.abs(a - ref.frozen[key][0]).max() > 1e-2  # x1's own row differs
     assert renewed > 0 and kept > 0
+    # the rows handed out are the frozen ones: each kept row is some candidate's frozen row
+    block = con.rows(x1, ctx, state)
+    cand = (state.last[0] * K + state.last[1]).tolist()
+    for r in range(len(block.frames)):
+        mine = [c for c, o in zip(cand, state.owner.tolist(), strict=True) if o == r]
+        assert any(np.array_equal(block.A[r], state.frozen[c][0]) for c in mine)
+
+    # mixed-sign multipliers: exactly the candidates whose (merged) row says release are
+    # released and counted, non-owner members of a merged row included
+    from mcmr.energy.constraints import RELEASE_EPS
+
+    rng = np.random.default_rng(0)
+    lam = rng.choice([-1.0, 1.0], size=len(block.frames))
+    per_cand = lam[state.owner]
+    assert len(per_cand) > len(lam) and (per_cand > 0).any() and (per_cand < 0).any()
+    before = state.released.copy()
+    con.release(lam, state)
+    freed = np.zeros_like(state.on)
+    freed[state.last[0][per_cand > RELEASE_EPS], state.last[1][per_cand > RELEASE_EPS]] = True
+    np.testing.assert_array_equal(state.released - before, freed.astype(np.int64))
+    np.testing.assert_array_equal(state.on[freed], False)
+    np.testing.assert_array_equal(state.on[state.last][per_cand < 0], True)
+    state.on |= on_all
 
     # releases: every row's multiplier says release, MAX_RELEASES times, then once more
+    state.released[:] = 0
     on_before = state.on.copy()
     for _ in range(MAX_RELEASES):
-        con.rows(x0, ctx, state)
-        con.release(np.ones(len(state.last[0])), state)  # lam > 0 releases a '>=' row
+        b = con.rows(x0, ctx, state)
+        con.release(np.ones(len(b.frames)), state)  # lam > 0 releases a '>=' row
         assert not state.on[on_before].any()
         state.on |= on_before  # the iterate violates them again
-    con.rows(x0, ctx, state)
-    con.release(np.ones(len(state.last[0])), state)
+    b = con.rows(x0, ctx, state)
+    con.release(np.ones(len(b.frames)), state)
     np.testing.assert_array_equal(state.on[on_before], True)  # held from now on
 
     fresh = con.new_state()  # not held: a single release takes every row out
     fresh.on[:] = True
-    con.rows(x0, ctx, fresh)
-    con.release(np.ones(len(fresh.last[0])), fresh)
+    b = con.rows(x0, ctx, fresh)
+    con.release(np.ones(len(b.frames)), fresh)
     assert not fresh.on.any()

@@ -127,7 +127,8 @@ class ActiveSet:
             from then on, whatever its multiplier (anti-cycling, ``solver.hold_after``).
         frozen: where a constraint re-linearises its rows (collisions), each candidate's row
             (over the frame's unknowns) and right-hand side as first handed out after
-            :meth:`Inequality.hold`, by flat candidate index (None: rows re-linearised).
+            :meth:`Inequality.hold`, renewed at an iterate where the pair's capsules overlap by
+            more than the tolerance, by flat candidate index (None: rows re-linearised).
     """
 
     on: np.ndarray
@@ -170,6 +171,10 @@ class Constraint:
         """This constraint's rows at ``frame``, in words (for an error that says what holds a
         frame that does not converge)."""
         return []
+
+    def hold(self, state: ActiveSet) -> None:
+        """From now on (a long final step, ``solver.hold_after``) keep the rows steady; nothing
+        to do for a constraint without an active set of its own."""
 
 
 class Inequality(Constraint):
@@ -476,7 +481,8 @@ class CollisionConstraint(Inequality):
         A frozen row is the plane the pair touched at; the final tests measure the capsules'
         true distances."""
         super().hold(state)
-        state.frozen = {}
+        if state.frozen is None:
+            state.frozen = {}
 
     @staticmethod
     def _frozen_rows(frozen: dict, key: np.ndarray, A: np.ndarray, rhs: np.ndarray,

@@ -233,6 +233,7 @@ def retarget(
         morph_steps_used=sol.morph_steps or cfg.morph_steps,
         independent_groups=sol.groups,
         kkt_residual=sol.kkt,
+        kkt_residual_exact=sol.kkt_exact,
         constraint_violation=sol.violation,
         active_rows=sol.active_rows,
         planted_frames=int(extras.planted.sum()) if extras.planted is not None else 0,

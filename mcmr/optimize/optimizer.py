@@ -49,11 +49,14 @@ def kkt_residual(
     c: np.ndarray,
     ctx: StepContext,
     states: list[ActiveSet | None] | None = None,
+    exact: bool = False,
 ) -> float:
     """Relative KKT residual at ``x`` (n, m, 3): the part of the energy gradient Q x - c outside
-    the span of the exact gradients of the active constraints (bones, contacts, floor,
-    collisions; the active sets ``states`` of a solve, which are not changed, or those the
-    iterate alone makes active), frame by frame, over max(|c|, |Q x|)."""
+    the span of the gradients of the active constraints (bones, contacts, floor, collisions;
+    the active sets ``states`` of a solve, which are not changed, or those the iterate alone
+    makes active), frame by frame, over max(|c|, |Q x|). The rows are the solve's: where a
+    long final step holds its rows (``solver.hold_after``) a collision row is the plane it was
+    frozen at; with ``exact`` every row is the exact gradient at ``x``."""
     sc = problem.scene
     n, m = sc.n_frames, sc.n_joints
     xf = x.ravel()
@@ -62,7 +65,7 @@ def kkt_residual(
     if states is None:
         states = new_states(problem)
     blocks = [
-        con.rows(x, ctx, copy.deepcopy(st))
+        con.rows(x, ctx, _unheld(st) if exact else copy.deepcopy(st))
         for con, st in zip(problem.constraints, states, strict=True)
     ]
     extra, _ = stack_rows(n, m, blocks)
@@ -70,6 +73,16 @@ def kkt_residual(
     Y = row_space_bases(lin, independent_rows(lin, extra)[0])
     r = g - np.einsum("nij,nj->ni", Y, np.einsum("nij,ni->nj", Y, g))
     return float(np.linalg.norm(r) / max(np.linalg.norm(c), np.linalg.norm(Qx), 1e-300))
+
+
+def _unheld(state: ActiveSet | None) -> ActiveSet | None:
+    """A copy of ``state`` whose rows are the exact gradients at the iterate (no frozen
+    collision planes): the stationarity test is on the true constraints."""
+    if state is None:
+        return None
+    out = copy.deepcopy(state)
+    out.frozen = None
+    return out
 
 
 def new_states(problem: Problem) -> list[ActiveSet | None]:
@@ -220,6 +233,7 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
                     sol = attempt(kept)
             lam_bones = sol.lam
             final_iters += int(ctx.last)
+            held = ctx.last and cfg.hold_after is not None and final_iters >= cfg.hold_after
             if ctx.last and final_iters == cfg.hold_after:  # anti-cycling from now on
                 for con, st in zip(problem.constraints, states, strict=True):
                     if st is not None:
@@ -259,13 +273,15 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
                 feasible = _feasible(problem, x, ctx)
                 kkt = kkt_residual(problem, x, c, ctx, states) if feasible else None
                 if kkt is not None and kkt < cfg.kkt_tol:
-                    return _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp)
+                    exact = kkt_residual(problem, x, c, ctx, states, exact=True) if held else kkt
+                    return _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp, exact)
         step_errors[s - 1] = err
     viol = _violation(problem, x, ctx)
     kkt = kkt_residual(problem, x, c, ctx, states)
     name = linear.name + ("+sqp" if sqp is not None else "")
     return Solution(
         x=x, iterations=iters, bone_err=err, kkt=kkt, violation=viol, step_errors=step_errors,
+        kkt_exact=kkt_residual(problem, x, c, ctx, states, exact=True),
         active_rows=rows, solver=name, linear_iterations=_linear_iterations(linear),
         feasible=_feasible(problem, x, ctx), diagnosis=diagnose(problem, x, ctx, states),
     )  # fmt: skip
@@ -334,13 +350,14 @@ def _inner_rtol(cfg: SolverConfig, last: bool, prev_err: float) -> float | None:
     return max(1e-12, min(cfg.inexact_rtol, 1e-3 * prev_err))
 
 
-def _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp=None) -> Solution:
+def _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp, kkt_exact) -> Solution:
     """The converged final step (its error is the last step's); the solver named ``+sqp``
     where SQP steps finished it."""
     step_errors[-1] = err
     name = linear.name + ("+sqp" if sqp is not None else "")
     return Solution(
         x=x, iterations=iters, bone_err=err, kkt=kkt, violation=viol, step_errors=step_errors,
+        kkt_exact=kkt_exact,
         active_rows=rows, solver=name, linear_iterations=_linear_iterations(linear),
     )  # fmt: skip
 

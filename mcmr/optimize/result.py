@@ -32,7 +32,11 @@ class Solution:
         x: (n, m, 3) positions, metres.
         iterations: linearisations over all morph steps.
         bone_err: largest relative bone error at the end.
-        kkt: relative KKT residual on the exact constraints at the end (stationarity test).
+        kkt: relative KKT residual at the end on the solve's rows (the stationarity test; where
+            a long final step held its rows, ``solver.hold_after``, on the frozen collision
+            planes).
+        kkt_exact: the same on the exact constraint gradients at the end (equal to ``kkt``
+            where no row was held).
         violation: largest violation of the contact, floor and collision constraints (m).
         step_errors: (k,) largest relative bone error after each morph step.
         active_rows: contact, floor and collision rows active at the end.
@@ -51,6 +55,7 @@ class Solution:
     iterations: int
     bone_err: float
     kkt: float
+    kkt_exact: float
     violation: float
     step_errors: np.ndarray
     active_rows: int
@@ -73,6 +78,7 @@ class Solution:
             iterations=max(p.iterations for p in parts),
             bone_err=max(p.bone_err for p in parts),
             kkt=max(p.kkt for p in parts),
+            kkt_exact=max(p.kkt_exact for p in parts),
             violation=max(p.violation for p in parts),
             step_errors=np.max([p.step_errors for p in parts], axis=0),
             active_rows=sum(p.active_rows for p in parts),

@@ -58,9 +58,12 @@ class SolverConfig:
             schur cannot solve (the pipeline turns it off when banded's memory estimate exceeds
             ``limits.memory_gb``).
         hold_after: in a final step not converged after this many linearisations, the
-            inequality rows (floor, lift, collisions) start counting their releases, and a row
-            released twice is held from then on (anti-cycling: an active set that comes and
-            goes every linearisation never converges; None: never).
+            inequality rows (floor, lift, collisions) start counting their releases, a row
+            released twice is held from then on, and each collision row stays the plane it was
+            first handed out at until the pair's capsules overlap by more than 1 mm
+            (anti-cycling: an active set that comes and goes every linearisation never
+            converges; the stationarity test is then on those rows, and the metrics'
+            ``kkt_residual_exact`` on the exact gradients; None: never).
         preconditioner: of the ``schur`` solver's conjugate gradients: 'pairs' (additive
             Schwarz over overlapping two-frame windows, exact blocks; default) or 'frame'
             (per-frame blocks with Q's own frame block; cheaper to build, more iterations).
