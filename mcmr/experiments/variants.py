@@ -19,6 +19,7 @@ text.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -642,7 +643,15 @@ def lie_down(data: BvhData, head: Sequence[float] = (0.0, -1.0)) -> BvhData:
 
 def mean_root_path(path: str | Path) -> np.ndarray:
     """(2,) the mean horizontal (x, z) position of the first root of the BVH file ``path`` over
-    its frames, file units (where :func:`lie_down` should not lay a body: its partner)."""
+    its frames, file units (where :func:`lie_down` should not lay a body: its partner). Read
+    once per file version in a process (every job of a lying variant asks for every file)."""
+    st = Path(path).stat()
+    return _mean_root_path(str(Path(path).resolve()), st.st_mtime_ns, st.st_size).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _mean_root_path(path: str, mtime_ns: int, size: int) -> np.ndarray:
+    del mtime_ns, size  # the cache key: a rewritten file is read again
     data = read_bvh(path)
     _, trans = local_transforms(data)
     root = int(np.flatnonzero(data.parents < 0)[0])

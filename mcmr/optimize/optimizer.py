@@ -78,11 +78,7 @@ def kkt_residual(
 def _unheld(state: ActiveSet | None) -> ActiveSet | None:
     """A copy of ``state`` whose rows are the exact gradients at the iterate (no frozen
     collision planes): the stationarity test is on the true constraints."""
-    if state is None:
-        return None
-    out = copy.deepcopy(state)
-    out.frozen = None
-    return out
+    return None if state is None else copy.deepcopy(dataclasses.replace(state, frozen=None))
 
 
 def new_states(problem: Problem) -> list[ActiveSet | None]:
