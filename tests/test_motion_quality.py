@@ -85,24 +85,32 @@ def test_mcmr_banded_equals_reference_with_every_constraint():
     assert a.positions[..., 1].min() >= -1e-9  # the floor
 
 
-def test_held_rows_are_reported_with_the_exact_stationarity():
+def test_held_rows_are_reported_with_the_exact_stationarity_and_polished():
     """The sticks pushed together take 24-26 final linearisations: without held rows the
     stationarity test is on the exact gradients (the exact residual is the solve's own); held
-    from the 20th (the default), the test is on the held rows, and the residual on the exact
-    gradients is reported beside it (measured 4.5e-5 against 8.5e-6)."""
+    from the 20th (the default) with no polishing, the test is on the held rows, and the
+    residual on the exact gradients is reported beside it (measured 4.5e-5 against 8.5e-6).
+    Polished (``solver.polish``, the default 10) the held solution converges on the exact rows
+    in two more linearisations (5.5e-6), and nearer the solution found without holding (66 um
+    against 118 um)."""
     scene = _sticks_pushed_together()
     lengths = target_lengths(scene, [1.6, 1.0])
     radius = np.full(len(scene.bones), 0.05)
     out = {}
-    for h in (None, 20):
-        cfg = SolverConfig(kind="banded", max_iter=300, hold_after=h)
-        out[h] = retarget(scene, lengths, MCMR, None, cfg, n_neighbors=4, foot_contact=FOOT,
-                          capsule_radius=radius).stats  # fmt: skip
-    free, held = out[None], out[20]
+    for h, polish in ((None, 0), (20, 0), (20, SolverConfig().polish)):
+        cfg = SolverConfig(kind="banded", max_iter=300, hold_after=h, polish=polish)
+        out[h, polish] = retarget(scene, lengths, MCMR, None, cfg, n_neighbors=4,
+                                  foot_contact=FOOT, capsule_radius=radius)  # fmt: skip
+    free, held, polished = (out[k].stats for k in ((None, 0), (20, 0), (20, 10)))
     tol = SolverConfig().kkt_tol
     assert free["converged"] and held["converged"] and held["iterations"] > 9 + 20
     assert free["kkt_residual_exact"] == free["kkt_residual"] < tol
     assert held["kkt_residual"] < tol < held["kkt_residual_exact"] < 1e-3
+    assert polished["converged"] and polished["kkt_residual_exact"] == polished["kkt_residual"]
+    assert polished["kkt_residual"] < tol and held["iterations"] < polished["iterations"]
+    x0 = out[None, 0].positions
+    apart = [np.abs(out[k].positions - x0).max() for k in ((20, 0), (20, 10))]
+    assert apart[1] < 0.7 * apart[0]
 
 
 def test_collision_rows_separate_overlapping_characters():

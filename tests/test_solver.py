@@ -276,6 +276,7 @@ def test_singular_system_is_an_error():
         ({"tol": 0.0}, "solver.tol"),
         ({"pin_weight": 0.0}, "solver.pin_weight"),
         ({"hold_after": 0}, "solver.hold_after"),
+        ({"polish": -1}, "solver.polish"),
     ],
 )
 def test_bad_solver_config(kw, key):

@@ -8,7 +8,10 @@ backtracking would cut it hard (:mod:`mcmr.optimize.merit`). A final step that h
 converged in ``solver.hold_after`` linearisations holds its inequality rows from then on
 (:meth:`mcmr.energy.constraints.Inequality.hold`: a row released twice stays, collision rows
 stay the planes they were first handed out at until the capsules overlap), so that an active
-set of bodies pressed together stops coming and going. The final step stops when the bones
+set of bodies pressed together stops coming and going; where a held final step converges on
+its held rows but not on the exact ones, it is polished on the exact rows for up to
+``solver.polish`` linearisations (kept where that converges, the held solution otherwise).
+The final step stops when the bones
 are within ``tol``, every constraint is met to ``VIOLATION_TOL`` and the iterate is stationary
 (relative KKT residual on the exact constraints below ``kkt_tol``).
 """
@@ -41,6 +44,11 @@ log = logging.getLogger("mcmr")
 VIOLATION_TOL = 1e-4
 """Contact, floor and lift constraints must hold to this (metres) at the final step
 (``Constraint.tolerance``; collisions to 1 mm)."""
+POLISH_LEAVE = 100.0
+"""Polishing a held solution on the exact rows (``solver.polish``) stops, keeping the held
+solution, at a linearisation whose bone error exceeds this many times ``solver.tol``: the exact
+rows have pulled the bodies away from it (in the stress corpus, 1e-3 to 9e-3 after the first
+polishing linearisation where polishing did not converge in 10; at most 2e-5 where it did)."""
 
 
 def kkt_residual(
@@ -180,6 +188,8 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
     step_errors = np.zeros(cfg.morph_steps)
     sqp, lam_bones, final_iters = None, None, 0
     filtering = False  # set once a linear solve meets dependent rows
+    held_done: Solution | None = None  # converged on held rows, being polished on exact ones
+    polish_left = 0
     for s in range(1, cfg.morph_steps + 1):
         ctx = problem.context(s, cfg.morph_steps)
         c = problem.rhs(ctx, x)
@@ -269,9 +279,29 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
                 feasible = _feasible(problem, x, ctx)
                 kkt = kkt_residual(problem, x, c, ctx, states) if feasible else None
                 if kkt is not None and kkt < cfg.kkt_tol:
-                    exact = kkt_residual(problem, x, c, ctx, states, exact=True) if held else kkt
-                    return _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp, exact)
+                    exact = kkt
+                    if held and held_done is None:
+                        exact = kkt_residual(problem, x, c, ctx, states, exact=True)
+                    done = _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp, exact)
+                    if exact < cfg.kkt_tol or cfg.polish == 0 or held_done is not None:
+                        return done
+                    # stationary on the held rows only: polish on the exact rows
+                    held_done, polish_left = copy.deepcopy(done), cfg.polish
+                    for st in states:
+                        if st is not None:
+                            st.frozen = None
+                    log.debug("final step: stationary on the held rows (exact KKT %.3g); "
+                              "polishing on the exact rows", exact)  # fmt: skip
+                    continue
+            if held_done is not None:
+                polish_left -= 1
+                if polish_left == 0 or err > POLISH_LEAVE * cfg.tol:
+                    log.debug("final step: polishing did not converge (bone error %.3g); the "
+                              "held solution kept", err)  # fmt: skip
+                    return _polished_failed(held_done, iters, linear)
         step_errors[s - 1] = err
+    if held_done is not None:
+        return _polished_failed(held_done, iters, linear)
     viol = _violation(problem, x, ctx)
     kkt = kkt_residual(problem, x, c, ctx, states)
     name = linear.name + ("+sqp" if sqp is not None else "")
@@ -356,6 +386,14 @@ def _done(x, iters, err, kkt, viol, step_errors, rows, linear, sqp, kkt_exact) -
         kkt_exact=kkt_exact,
         active_rows=rows, solver=name, linear_iterations=_linear_iterations(linear),
     )  # fmt: skip
+
+
+def _polished_failed(held: Solution, iters: int, linear: KKTSolver) -> Solution:
+    """The held solution, where polishing it on the exact rows did not converge (the
+    polishing's linearisations counted)."""
+    held.iterations = iters
+    held.linear_iterations = _linear_iterations(linear)
+    return held
 
 
 def _linear_iterations(linear: KKTSolver) -> int:

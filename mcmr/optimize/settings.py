@@ -64,6 +64,12 @@ class SolverConfig:
             (anti-cycling: an active set that comes and goes every linearisation never
             converges; the stationarity test is then on those rows, and the metrics'
             ``kkt_residual_exact`` on the exact gradients; None: never).
+        polish: where a held final step converges on its held rows but is not stationary on
+            the exact ones, up to this many more linearisations on the exact rows (collision
+            planes re-linearised at the iterate, releases still counted) to make it so; where
+            they do not, or the bone error leaves the held solution's neighbourhood (above
+            100 ``tol``: :data:`mcmr.optimize.optimizer.POLISH_LEAVE`), the held solution is
+            returned (0: never).
         preconditioner: of the ``schur`` solver's conjugate gradients: 'pairs' (additive
             Schwarz over overlapping two-frame windows, exact blocks; default) or 'frame'
             (per-frame blocks with Q's own frame block; cheaper to build, more iterations).
@@ -90,6 +96,7 @@ class SolverConfig:
     preconditioner: str = "pairs"
     fallback: bool = True
     hold_after: int | None = 20
+    polish: int = 10
 
     def __post_init__(self) -> None:
         checks = [
@@ -127,6 +134,7 @@ class SolverConfig:
                 self.hold_after is None or self.hold_after >= 1,
                 "null or an integer >= 1",
             ),
+            ("polish", self.polish >= 0, "an integer >= 0"),
             ("window", self.window is None or self.window >= 3, "null or an integer >= 3"),
             ("window_overlap", self.window_overlap >= 1, "an integer >= 1"),
             ("n_jobs", self.n_jobs >= 1 or self.n_jobs == -1, "an integer >= 1 (or -1: all)"),
