@@ -278,16 +278,24 @@ def test_stress_table_and_verdict():
          "knee_flex_change_mean_deg_c0": 25.0},
         {"status": "failed", "sequence": "s", "override.variant": "a0.25", "method": "mcmr",
          "error": "did not converge"},
+        {**good, "sequence": "s", "override.variant": "close2", "method": "mcmr",
+         "kkt_residual": 2e-6, "kkt_residual_exact": 1.9e-3},  # held rows, not polished
+        {**good, "sequence": "s", "override.variant": "lying1", "method": "mcmr",
+         "kkt_residual": 9.6e-6, "kkt_residual_exact": 9.6e-6},  # polished
     ]  # fmt: skip
     t = stress_table(pd.DataFrame(rows))
-    assert list(t["variant"]) == ["a2", "a4", "a0.25"]
-    assert list(t["solved"]) == ["yes", "yes", "no"]
+    assert list(t["variant"]) == ["a2", "a4", "a0.25", "close2", "lying1"]
+    assert list(t["solved"]) == ["yes", "yes", "no", "held", "yes"]
     assert t.loc[0, "mcmr / DB-WS"] == pytest.approx(2.0)
     assert t.loc[1, "failed"] == "knee" and t.loc[1, "passed"] == "8/9"
-    assert per_variant(t)["passed_every_test"].tolist() == [1, 0, 0]
+    assert per_variant(t)["passed_every_test"].tolist() == [1, 0, 0, 1, 1]
+    assert per_variant(t)["solved"].tolist() == [1, 1, 0, 1, 1]
     c = stress_claim(t)
-    assert c.verdict == "not reproduced" and "1/3 cases pass every test, 2/3 solve" in c.measured
+    assert c.verdict == "not reproduced"
+    assert ("3/5 cases pass every test, 4/5 solve (1 of them stationary on held rows only, "
+            "3/5 on the exact ones)") in c.measured  # fmt: skip
     assert stress_claim(t.iloc[:1]).verdict == "reproduced"
+    assert "held rows" not in stress_claim(t.iloc[:3]).measured
 
 
 def test_approach_variant_overlaps_and_exports(data_dir, tmp_path):

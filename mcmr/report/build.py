@@ -207,7 +207,12 @@ def write_report(
 
         st = stress_table(df)
         for name, title, t in (
-            ("stress", "Stress corpus: mcmr per clip and variant", st),
+            (
+                "stress",
+                "Stress corpus: mcmr per clip and variant (solved: yes; held: "
+                "stationary on its held rows only, solver.hold_after; no)",
+                st,
+            ),
             ("stress_per_variant", "Stress corpus per variant", per_variant(st)),
         ):
             write_table(t, out, name, title, header)

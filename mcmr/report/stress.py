@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from mcmr.optimize.settings import SolverConfig
 from mcmr.report.summary import ACCEPTANCE, Claim, _accept
 
 METHOD, BASE = "mcmr", "db_ws"
@@ -26,6 +27,15 @@ def _solved(row: pd.Series) -> bool:
     if row.get("status") != "ok":
         return False
     return float(row.get("bone_err_max", 1.0)) <= 1e-6 and bool(row.get("converged"))
+
+
+def _exact(row: pd.Series) -> bool:
+    """Solved and stationary on the exact constraint gradients too (``kkt_residual_exact``
+    within the solver's default ``kkt_tol``): a solve whose held rows (``solver.hold_after``)
+    could not be polished away is stationary on its held rows only."""
+    v = row.get("kkt_residual_exact", row.get("kkt_residual"))
+    unknown = v is None or pd.isna(v)  # a job from before the residual was recorded
+    return _solved(row) and (unknown or float(v) < SolverConfig().kkt_tol)
 
 
 def stress_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -54,7 +64,7 @@ def stress_table(df: pd.DataFrame) -> pd.DataFrame:
         else:
             a = _accept(r)
             row.update(
-                solved="yes" if _solved(r) else "no",
+                solved=("yes" if _exact(r) else "held") if _solved(r) else "no",
                 passed=f"{sum(a.values())}/{len(keys)}",
                 failed=", ".join(k for k in keys if not a[k]) or "-",
             )
@@ -74,7 +84,7 @@ def per_variant(table: pd.DataFrame) -> pd.DataFrame:
     if table.empty:
         return table
     t = table.assign(
-        _solved=table["solved"] == "yes",
+        _solved=table["solved"] != "no",
         _passed=table["passed"].str.split("/").map(lambda p: p[0] == p[1]),
     )
     out = t.groupby("variant", sort=False).agg(
@@ -98,14 +108,21 @@ def stress_claim(table: pd.DataFrame) -> Claim:
     if table.empty:
         return Claim(claim, "-", "no stress jobs", "not measured", rule)
     n = len(table)
-    solved = int((table["solved"] == "yes").sum())
+    solved = int((table["solved"] != "no").sum())
+    held = int((table["solved"] == "held").sum())
     passed = int(table["passed"].str.split("/").map(lambda p: p[0] == p[1]).sum())
     ratio = table["mcmr / DB-WS"].astype(float)
     a2 = table[table["variant"].isin(["a2", "fps30", "fps120", "zup", "smpl2", "lab2"])]
     ms2 = a2["mcmr ms/frame"].astype(float)
     failing = table[table["passed"].str.split("/").map(lambda p: p[0] != p[1])]
     measured = (
-        f"{passed}/{n} cases pass every test, {solved}/{n} solve; mcmr / DB-WS time per frame "
+        f"{passed}/{n} cases pass every test, {solved}/{n} solve"
+        + (
+            f" ({held} of them stationary on held rows only, {solved - held}/{n} on the exact ones)"
+            if held
+            else ""
+        )  # fmt: skip
+        + "; mcmr / DB-WS time per frame "
         f"median {np.nanmedian(ratio):.2f}, max {np.nanmax(ratio):.2f}; at 2.0x at most "
         f"{np.nanmax(ms2):.1f} ms/frame"
         + (
