@@ -97,7 +97,7 @@ def test_held_rows_are_reported_with_the_exact_stationarity_and_polished():
     lengths = target_lengths(scene, [1.6, 1.0])
     radius = np.full(len(scene.bones), 0.05)
     out = {}
-    for h, polish in ((None, 0), (20, 0), (20, SolverConfig().polish)):
+    for h, polish in ((None, 0), (20, 0), (20, 1), (20, SolverConfig().polish)):
         cfg = SolverConfig(kind="banded", max_iter=300, hold_after=h, polish=polish)
         out[h, polish] = retarget(scene, lengths, MCMR, None, cfg, n_neighbors=4,
                                   foot_contact=FOOT, capsule_radius=radius)  # fmt: skip
@@ -111,6 +111,11 @@ def test_held_rows_are_reported_with_the_exact_stationarity_and_polished():
     x0 = out[None, 0].positions
     apart = [np.abs(out[k].positions - x0).max() for k in ((20, 0), (20, 10))]
     assert apart[1] < 0.7 * apart[0]
+    # one polishing linearisation is not enough: the held solution, that linearisation counted
+    short = out[20, 1]
+    np.testing.assert_array_equal(short.positions, out[20, 0].positions)
+    assert short.stats["kkt_residual_exact"] == held["kkt_residual_exact"]
+    assert short.stats["converged"] and short.stats["iterations"] == held["iterations"] + 1
 
 
 def test_collision_rows_separate_overlapping_characters():

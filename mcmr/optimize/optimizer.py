@@ -13,7 +13,8 @@ its held rows but not on the exact ones, it is polished on the exact rows for up
 ``solver.polish`` linearisations (kept where that converges, the held solution otherwise).
 The final step stops when the bones
 are within ``tol``, every constraint is met to ``VIOLATION_TOL`` and the iterate is stationary
-(relative KKT residual on the exact constraints below ``kkt_tol``).
+(relative KKT residual below ``kkt_tol``: on the exact constraints, or on the held rows where
+a held solution could not be polished).
 """
 
 from __future__ import annotations
@@ -228,15 +229,21 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
                 return linear.solve(c, lin, rows, rtol)
 
             try:
-                sol = attempt(kept)
-            except DependentRowsError:  # dropped, never an error; from now on every call
-                filtering = True
-                kept, keep = independent_rows(lin, extra)
                 try:
                     sol = attempt(kept)
-                except DependentRowsError:  # nearly dependent: a stricter test
-                    kept, keep = independent_rows(lin, extra, 1e-2)
-                    sol = attempt(kept)
+                except DependentRowsError:  # dropped, never an error; from now on every call
+                    filtering = True
+                    kept, keep = independent_rows(lin, extra)
+                    try:
+                        sol = attempt(kept)
+                    except DependentRowsError:  # nearly dependent: a stricter test
+                        kept, keep = independent_rows(lin, extra, 1e-2)
+                        sol = attempt(kept)
+            except SolverError as e:  # a linear solve that fails while polishing: held kept
+                if held_done is None:
+                    raise
+                log.debug("final step: polishing stopped (%s); the held solution kept", e)
+                return _polished_failed(held_done, iters, linear)
             lam_bones = sol.lam
             final_iters += int(ctx.last)
             held = ctx.last and cfg.hold_after is not None and final_iters >= cfg.hold_after
@@ -269,6 +276,10 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
                     {con.name: int(st.on.sum()) for con, st in zip(problem.constraints, states,
                      strict=True) if st is not None}, " (sqp)" if curv is not None else "",
                 )  # fmt: skip
+            if held_done is not None and not (np.isfinite(err) and err <= POLISH_LEAVE * cfg.tol):
+                log.debug("final step: polishing did not converge (bone error %.3g); the held "
+                          "solution kept", err)  # fmt: skip
+                return _polished_failed(held_done, iters, linear)
             if not np.isfinite(err) or err > DIVERGENCE_ERR:
                 raise SolverError(
                     f"the outer iteration diverged at morph step {s}/{cfg.morph_steps}, "
@@ -295,12 +306,15 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
                     continue
             if held_done is not None:
                 polish_left -= 1
-                if polish_left == 0 or err > POLISH_LEAVE * cfg.tol:
-                    log.debug("final step: polishing did not converge (bone error %.3g); the "
-                              "held solution kept", err)  # fmt: skip
+                if polish_left == 0:
+                    log.debug(
+                        "final step: polishing did not converge in %d linearisations (bone "
+                        "error %.3g); the held solution kept", cfg.polish, err,
+                    )  # fmt: skip
                     return _polished_failed(held_done, iters, linear)
         step_errors[s - 1] = err
-    if held_done is not None:
+    if held_done is not None:  # solver.max_iter reached while polishing
+        log.debug("final step: polishing stopped at solver.max_iter; the held solution kept")
         return _polished_failed(held_done, iters, linear)
     viol = _violation(problem, x, ctx)
     kkt = kkt_residual(problem, x, c, ctx, states)

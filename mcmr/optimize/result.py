@@ -33,10 +33,10 @@ class Solution:
         iterations: linearisations over all morph steps.
         bone_err: largest relative bone error at the end.
         kkt: relative KKT residual at the end on the solve's rows (the stationarity test; where
-            a long final step held its rows, ``solver.hold_after``, on the frozen collision
-            planes).
+            a long final step held its rows, ``solver.hold_after``, and polishing on the exact
+            rows, ``solver.polish``, did not converge, on the frozen collision planes).
         kkt_exact: the same on the exact constraint gradients at the end (equal to ``kkt``
-            where no row was held).
+            where no row was held or the held solution was polished).
         violation: largest violation of the contact, floor and collision constraints (m).
         step_errors: (k,) largest relative bone error after each morph step.
         active_rows: contact, floor and collision rows active at the end.

@@ -31,8 +31,9 @@ def _solved(row: pd.Series) -> bool:
 
 def _exact(row: pd.Series) -> bool:
     """Solved and stationary on the exact constraint gradients too (``kkt_residual_exact``
-    within the solver's default ``kkt_tol``): a solve whose held rows (``solver.hold_after``)
-    could not be polished away is stationary on its held rows only."""
+    within the solver's default ``kkt_tol``, 1e-5; a job run with a looser ``solver.kkt_tol``
+    reads as held): a solve whose held rows (``solver.hold_after``) could not be polished away
+    is stationary on its held rows only."""
     v = row.get("kkt_residual_exact", row.get("kkt_residual"))
     unknown = v is None or pd.isna(v)  # a job from before the residual was recorded
     return _solved(row) and (unknown or float(v) < SolverConfig().kkt_tol)
