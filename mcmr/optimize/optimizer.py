@@ -318,10 +318,14 @@ def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
         return _polished_failed(held_done, iters, linear)
     viol = _violation(problem, x, ctx)
     kkt = kkt_residual(problem, x, c, ctx, states)
+    if cfg.hold_after is not None and final_iters >= cfg.hold_after:  # rows were held
+        kkt_exact = kkt_residual(problem, x, c, ctx, states, exact=True)
+    else:  # the same rows: the same residual
+        kkt_exact = kkt
     name = linear.name + ("+sqp" if sqp is not None else "")
     return Solution(
         x=x, iterations=iters, bone_err=err, kkt=kkt, violation=viol, step_errors=step_errors,
-        kkt_exact=kkt_residual(problem, x, c, ctx, states, exact=True),
+        kkt_exact=kkt_exact,
         active_rows=rows, solver=name, linear_iterations=_linear_iterations(linear),
         feasible=_feasible(problem, x, ctx), diagnosis=diagnose(problem, x, ctx, states),
     )  # fmt: skip

@@ -122,7 +122,7 @@ def stress_claim(table: pd.DataFrame) -> Claim:
             f" ({held} of them stationary on held rows only, {solved - held}/{n} on the exact ones)"
             if held
             else ""
-        )  # fmt: skip
+        )
         + "; mcmr / DB-WS time per frame "
         f"median {np.nanmedian(ratio):.2f}, max {np.nanmax(ratio):.2f}; at 2.0x at most "
         f"{np.nanmax(ms2):.1f} ms/frame"
