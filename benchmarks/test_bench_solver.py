@@ -249,6 +249,53 @@ def test_bench_mcmr_against_db_ws(benchmark, conf_dir, data_dir, real_scenes, se
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("seq", SEQUENCES)
+def test_bench_mcmr_deflation(benchmark, conf_dir, data_dir, real_scenes, seq):
+    """mcmr's method, A at 2.0x, with and without the schur solver's deflation along held
+    chains (``solver.coarse``), solves interleaved (3 each). Records the median s/frame of
+    each, their ratio, the PCG iterations and the largest position difference (session 14:
+    docs/performance.md)."""
+    import time
+
+    runs = {
+        on: compose_run(
+            conf_dir,
+            data_dir,
+            "method=mcmr",
+            "target.scales=[2.0,1.0]",
+            f"solver.coarse={str(on).lower()}",
+        )  # fmt: skip
+        for on in (False, True)
+    }
+    scene = real_scenes[seq]
+    times: dict[bool, list[float]] = {False: [], True: []}
+    out = {}
+
+    def rounds():
+        for _ in range(3):
+            for on, run in runs.items():
+                t0 = time.perf_counter()
+                out[on], _ = solve(run, scene)
+                times[on].append((time.perf_counter() - t0) / scene.n_frames)
+        return out[True]
+
+    result = benchmark.pedantic(rounds, rounds=1, iterations=1)
+    med = {on: float(np.median(v)) for on, v in times.items()}
+    benchmark.extra_info.update(
+        sequence=seq,
+        n_frames=scene.n_frames,
+        without_s_per_frame=med[False],
+        with_s_per_frame=med[True],
+        with_over_without=med[True] / med[False],
+        pcg_without=out[False].stats["linear_iterations"],
+        pcg_with=out[True].stats["linear_iterations"],
+        max_diff_m=float(np.abs(out[True].positions - out[False].positions).max()),
+    )
+    assert result.stats["converged"] and out[False].stats["converged"]
+    assert out[True].stats["linear_iterations"] < out[False].stats["linear_iterations"]
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "method, seq", [("db_ws", "high_five"), ("mcmr", "high_five"), ("mcmr", "threat")]
 )

@@ -174,8 +174,8 @@ def test_vertical_slide_changes_no_solution_and_makes_the_axes_alike(monkeypatch
     radius = np.full(len(scene.bones), 0.05)
     made = []
 
-    def recording(kind, preconditioner="pairs"):
-        made.append(make_solver(kind, preconditioner))
+    def recording(kind, preconditioner="pairs", coarse=True):
+        made.append(make_solver(kind, preconditioner, coarse))
         return made[-1]
 
     monkeypatch.setattr(optimizer, "make_solver", recording)

@@ -15,16 +15,16 @@ SOLVERS: dict[str, type[KKTSolver]] = {
 }
 
 
-def make_solver(kind: str, preconditioner: str = "pairs") -> KKTSolver:
-    """A fresh solver of the given kind ('reference', ...); ``preconditioner`` is the schur
-    solver's (:mod:`mcmr.linsolve.preconditioners`)."""
+def make_solver(kind: str, preconditioner: str = "pairs", coarse: bool = True) -> KKTSolver:
+    """A fresh solver of the given kind ('reference', ...); ``preconditioner`` and ``coarse``
+    are the schur solver's (:mod:`mcmr.linsolve.preconditioners`, :mod:`mcmr.linsolve.coarse`)."""
     try:
         cls = SOLVERS[kind]
     except KeyError:
         raise ConfigError(
             f"solver.kind must be one of {sorted(SOLVERS) + ['auto']}, got {kind!r}"
         ) from None
-    return cls(preconditioner) if kind == "schur" else cls()
+    return cls(preconditioner, coarse) if kind == "schur" else cls()
 
 
 __all__ = ["KKTSolver", "make_solver", "SOLVERS"]

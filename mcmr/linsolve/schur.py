@@ -13,7 +13,9 @@ additive Schwarz over overlapping two-frame windows with the exact blocks of the
 it is rebuilt every :data:`REBUILD_EVERY` calls (a preconditioner a few linearisations old costs
 hardly any extra iterations: docs/performance.md), and in between only for the frames whose
 extra rows changed. ``lam`` is warm-started from the previous call's multipliers, slot by slot.
-Rows padded to a common per-frame count are fixed at zero. Iterations stop at the relative
+Rows padded to a common per-frame count are fixed at zero. Where rows hold one coordinate
+of a joint over a run of frames (a planted foot's height), the iteration is deflated along
+those runs (:mod:`mcmr.linsolve.coarse`, ``solver.coarse``). Iterations stop at the relative
 residual ``rtol`` of the Schur system (exact solves use :data:`EXACT_RTOL`), so x meets the
 constraints to that accuracy and is stationary by construction.
 """
@@ -28,6 +30,7 @@ from mcmr.core.errors import ConfigError, LinearSolveError, SolverError
 from mcmr.energy.operators import BoneLinearisation, FrameRows
 from mcmr.energy.structure import MAX_FRAME_OFFSET
 from mcmr.linsolve.base import KKTSolution
+from mcmr.linsolve.coarse import Deflation, HeldChainCoarse
 from mcmr.linsolve.preconditioners import PRECONDITIONERS, RowSet
 
 EXACT_RTOL = 1e-12
@@ -41,13 +44,14 @@ REBUILD_EVERY = 5
 class SchurSolver:
     name = "schur"
 
-    def __init__(self, preconditioner: str = "pairs") -> None:
+    def __init__(self, preconditioner: str = "pairs", coarse: bool = True) -> None:
         if preconditioner not in PRECONDITIONERS:
             raise ConfigError(
                 f"solver.preconditioner must be one of {sorted(PRECONDITIONERS)}, got "
                 f"{preconditioner!r}"
             )
         self.precond = PRECONDITIONERS[preconditioner]()
+        self.coarse = coarse
         self.Q: sp.csr_matrix | None = None
         self.lam_prev: np.ndarray | None = None
         self.cg_iterations: list[int] = []
@@ -95,6 +99,11 @@ class SchurSolver:
                     "motion pinned by the energy alone): use solver.kind=banded"
                 ) from None
         self.precond.prepare(axes, self.factors, self.group, n, m)
+        self._coarse = (
+            HeldChainCoarse(lambda a, V: _pbtrs(self.factors[self.group[a]], V)[0], n, m)
+            if self.coarse
+            else None
+        )
         self.Q, self.n, self.m, self.s = Q, n, m, s
         self.lam_prev = None
         self.cg_iterations = []
@@ -162,7 +171,9 @@ class SchurSolver:
         def op(lam: np.ndarray) -> np.ndarray:  # (n, R) -> C Q^-1 C^T lam (dead rows are 0)
             return (Cs @ self._qinv(CsT @ lam.ravel()).ravel()).reshape(n, R)
 
-        prec = self._preconditioner(RowSet(u, bones, extra.A if E else None, live))
+        rowset = RowSet(u, bones, extra.A if E else None, live)
+        prec = self._preconditioner(rowset)
+        defl = None if self._coarse is None else self._coarse.deflation(rowset)
         qc = self._qinv(c.reshape(n, s))
         b = np.where(live, (Cs @ qc.ravel()).reshape(n, R) - h, 0.0)
         lam = np.zeros((n, R))
@@ -170,7 +181,7 @@ class SchurSolver:
             k = min(R, self.lam_prev.shape[1])
             lam[:, :k] = self.lam_prev[:, :k]
             lam = np.where(live, lam, 0.0)
-        lam, its, rel = _pcg(op, prec, b, lam, rtol)
+        lam, its, rel = _pcg(op, prec, b, lam, rtol, defl)
         self.cg_iterations.append(its)
         if not np.isfinite(rel) or rel > max(rtol, EXACT_RTOL) * 10:
             raise LinearSolveError(
@@ -208,16 +219,19 @@ class SchurSolver:
         return self._prec
 
 
-def _pcg(op, prec, b: np.ndarray, x: np.ndarray, rtol: float):
-    """Preconditioned conjugate gradients from ``x``; returns (x, iterations, relative
-    residual)."""
+def _pcg(op, prec, b: np.ndarray, x: np.ndarray, rtol: float, defl: Deflation | None = None):
+    """Preconditioned conjugate gradients from ``x``, deflated by ``defl`` if given (its start
+    makes the residual orthogonal to the coarse vectors, its correction keeps the search
+    directions S-orthogonal to them); returns (x, iterations, relative residual)."""
     bn = np.linalg.norm(b)
     if bn == 0.0:
         return np.zeros_like(b), 0, 0.0
     r = b - op(x)
+    if defl is not None:
+        x, r = defl.start(x, r)
     rel = np.linalg.norm(r) / bn
     z = prec(r)
-    p = z.copy()
+    p = z.copy() if defl is None else defl.correct(z)
     rz = float(np.vdot(r, z))
     its = 0
     while rel > rtol and its < MAX_CG_ITER:
@@ -231,7 +245,7 @@ def _pcg(op, prec, b: np.ndarray, x: np.ndarray, rtol: float):
             break
         z = prec(r)
         rz_new = float(np.vdot(r, z))
-        p = z + (rz_new / rz) * p
+        p = (z if defl is None else defl.correct(z)) + (rz_new / rz) * p
         rz = rz_new
     return x, its, rel
 

@@ -181,7 +181,7 @@ def solve_once(problem: Problem, cfg: SolverConfig) -> Solution:
 def _morph(problem: Problem, cfg: SolverConfig, kind: str) -> Solution:
     sc = problem.scene
     n, m = sc.n_frames, sc.n_joints
-    linear = make_solver(kind, cfg.preconditioner)
+    linear = make_solver(kind, cfg.preconditioner, cfg.coarse)
     linear.prepare(problem.Q, n, m)
     x = sc.positions.copy()
     states = new_states(problem)

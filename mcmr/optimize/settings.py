@@ -73,6 +73,10 @@ class SolverConfig:
         preconditioner: of the ``schur`` solver's conjugate gradients: 'pairs' (additive
             Schwarz over overlapping two-frame windows, exact blocks; default) or 'frame'
             (per-frame blocks with Q's own frame block; cheaper to build, more iterations).
+        coarse: the ``schur`` preconditioner's coarse correction along held chains (runs of
+            frames on which a row holds one coordinate of a joint: a planted foot's height), which
+            the frame windows cannot see (:mod:`mcmr.linsolve.coarse`). Changes the PCG
+            iterations only, never the solution beyond the PCG tolerance.
     """
 
     kind: str = "auto"
@@ -94,6 +98,7 @@ class SolverConfig:
     n_jobs: int = 1
     inexact_rtol: float | None = 1e-5
     preconditioner: str = "pairs"
+    coarse: bool = True
     fallback: bool = True
     hold_after: int | None = 20
     polish: int = 10
