@@ -4,11 +4,13 @@ reference solver in fewer PCG iterations, and the same retargeting without it.""
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from helpers import CLASSES, two_sticks
 from test_banded import W
 from test_motion_quality import FOOT as FOOT_SPEC
 from test_motion_quality import MCMR
 
+from mcmr.energy.operators import BoneLinearisation, FrameRows
 from mcmr.experiments.compose import compose_run_config
 from mcmr.experiments.pipeline import load_scene, solve
 from mcmr.linsolve import SOLVERS, coarse
@@ -62,7 +64,7 @@ def test_deflation_reaches_the_reference_solution_in_fewer_iterations(anisotropi
         np.testing.assert_allclose(got.lam_extra, want.lam_extra, atol=1e-8, rtol=0)
         its[on] = s.cg_iterations[-1]
         if on:
-            assert s._coarse.size == 2  # each character's foot height, over all 45 frames
+            assert s.deflator.size == 2  # each character's foot height, over all 45 frames
         assert len(s.groups) == (2 if anisotropic else 1)
     # 38 against 44 (one factor), 58 against 66 (two): the sticks' stances are the whole clip
     # and their bodies are small; on the shipped clips 20-33% fewer (docs/performance.md).
@@ -78,7 +80,7 @@ def test_the_deflation_start_leaves_no_residual_on_the_coarse_vectors():
     B, E = lin.u.shape[1], extra.A.shape[1]
     R = B + E
     live = np.arange(R)[None, :] < (B + extra.count)[:, None]
-    defl = s._coarse.deflation(RowSet(lin.u, lin.bones, extra.A, live))
+    defl = s.deflator.deflation(RowSet(lin.u, lin.bones, extra.A, live))
     He, _ = extra.sparse()
     # Rows in the solver's (frame, slot) order: bones then the frame's extra rows, padded.
     C = np.zeros((n * R, 3 * m * n))
@@ -154,5 +156,89 @@ def test_the_coarse_correction_changes_iterations_not_the_retargeting(data_dir):
     assert out[1].stats["converged"] and out[0].stats["converged"]
     d = np.abs(out[1].positions - out[0].positions).max()
     assert d < 1e-6, d
-    # Measured on 70 frames of high_five: about 30% fewer (docs/performance.md).
+    # On these 70 frames of high_five: 175 against 242 (28% fewer), positions 2.8e-8 m apart.
     assert out[1].stats["linear_iterations"] < 0.85 * out[0].stats["linear_iterations"]
+
+
+def _three_axis_problem(n=14, m=4, seed=0):
+    """An energy whose three axis blocks differ (three factors) and extra rows holding joint 1
+    along x on every frame (coefficient 2), joint 2 along z on frames 0-9 (-0.5) and joint 3
+    along y on frames 3-13 (1.3), each frame's rows in a shuffled order, and rows with two
+    nonzeros every fourth frame."""
+    rng = np.random.default_rng(seed)
+    N = n * m
+    Q = sp.lil_matrix((3 * N, 3 * N))
+    for a, scale in enumerate((1.0, 2.5, 0.7)):
+        L = sp.diags([np.full(N - m, -1.0), np.full(N - 2 * m, 0.3)], [m, 2 * m], shape=(N, N))
+        G = rng.normal(size=(m, m)) * 0.1
+        A = (L + L.T) * scale + sp.diags(np.full(N, 3.0 * scale + 0.5))
+        A = (A + sp.kron(sp.identity(n), G @ G.T)).toarray()
+        idx = np.arange(N) * 3 + a
+        Q[np.ix_(idx, idx)] = A
+    rows = []
+    for f in range(n):
+        frame = []
+        for col, coef, ok in ((3, 2.0, True), (8, -0.5, f < 10), (10, 1.3, f >= 3)):
+            if ok:
+                a = np.zeros(3 * m)
+                a[col] = coef
+                frame.append((f, a, 0.1))
+        if f % 4 == 0:
+            a = np.zeros(3 * m)
+            a[[1, 6]] = [1.0, 0.4]
+            frame.append((f, a, 0.0))
+        rng.shuffle(frame)
+        rows += frame
+    return Q.tocsc(), n, m, rows, rng
+
+
+def test_deflation_is_exact_on_every_call_with_chains_on_three_axes():
+    """(S W)^T and E = W^T S W against the dense Schur matrix over a run of calls: new bone
+    directions with the same rows (the extra rows' part reused), padded rows, a row gone
+    (a chain split and one part too short), then the first rows again; and the solve equals
+    the dense KKT solution."""
+    Q, n, m, rows, rng = _three_axis_problem()
+    bones = np.array([[1, 0], [2, 1], [3, 1]])
+    B = len(bones)
+    s = SchurSolver("pairs", coarse=True)
+    s.prepare(Q, n, m)
+    assert len(s.groups) == 3
+    Qd = Q.toarray()
+    c = rng.normal(size=3 * m * n)
+
+    def lin(seed):
+        u = np.random.default_rng(seed).normal(size=(n, B, 3))
+        return BoneLinearisation(u / np.linalg.norm(u, axis=2, keepdims=True), bones, np.ones(B), m)
+
+    def check(L, extra, pad=0):
+        A = np.pad(extra.A, ((0, 0), (0, pad), (0, 0)))
+        R = B + A.shape[1]
+        live = np.arange(R)[None, :] < (B + extra.count)[:, None]
+        defl = s.deflator.deflation(RowSet(L.u, L.bones, A, live))
+        C = np.zeros((n * R, 3 * m * n))
+        Hb = L.H.toarray()
+        for f in range(n):
+            C[f * R : f * R + B] = Hb[f * B : (f + 1) * B]
+            C[f * R + B : (f + 1) * R, 3 * m * f : 3 * m * (f + 1)] = A[f]
+        S = C @ np.linalg.solve(Qd, C.T)
+        W = np.zeros((n * R, len(defl.Einv)))
+        W[defl.row, defl.col] = defl.val
+        np.testing.assert_allclose(defl.SWt, (S @ W).T, atol=1e-12)
+        np.testing.assert_allclose(np.linalg.inv(defl.Einv), W.T @ S @ W, atol=1e-12)
+        return defl
+
+    extra = FrameRows.from_rows(n, m, rows)
+    d = check(lin(1), extra)
+    assert s.deflator.size == 3 and sorted(np.bincount(d.col)) == [10, 11, 14]
+    check(lin(2), extra)  # same rows: the extra rows' part reused, the bones' recomputed
+    check(lin(3), extra, pad=2)
+    fewer = FrameRows.from_rows(n, m, [r for r in rows if not (r[0] == 5 and r[1][10])])
+    d = check(lin(4), fewer)
+    assert sorted(np.bincount(d.col)) == [8, 10, 14]  # frames 3-4 of joint 3: too short
+    check(lin(5), extra)
+    for L, e in ((lin(6), extra), (lin(7), fewer)):
+        He, he = e.sparse()
+        H = sp.vstack([L.H, He]).toarray()
+        K = np.block([[Qd, H.T], [H, np.zeros((len(H), len(H)))]])
+        want = np.linalg.solve(K, np.r_[c, L.h, he])[: 3 * m * n]
+        np.testing.assert_allclose(s.solve(c, L, e).x, want, atol=1e-9)

@@ -28,6 +28,7 @@ the iterations by 3 to 7 (docs/performance.md), so it is dense, n R x K. At most
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -42,6 +43,11 @@ iterations and more set-up, 16 more iterations on some clips; docs/performance.m
 MAX_CHAINS = 48
 """Coarse vectors at most (the longest chains)."""
 
+log = logging.getLogger("mcmr")
+
+Chain = tuple[int, np.ndarray, np.ndarray, np.ndarray]
+"""(column over a frame's unknowns 3 j + a, frames, extra-row slots, coefficients)."""
+
 
 class HeldChainCoarse:
     """The held chains of a Schur system's rows and the deflation they give.
@@ -54,15 +60,22 @@ class HeldChainCoarse:
 
     def __init__(self, solve_axis: Callable[[int, np.ndarray], np.ndarray], n: int, m: int):
         self.solve_axis, self.n, self.m = solve_axis, n, m
+        self.size = 0  # coarse vectors of the last call (0: none)
         self._Y: dict[tuple[int, int, int], np.ndarray] = {}  # (col, first, last) -> (n, m)
+        # For the current set of chains (ordered by axis): their key, the bones, E^-1 (K, K),
+        # Y stacked (n, m, K), its bone differences (K, n, B), axis a's columns
+        # [axes[a], axes[a + 1]).
         self._key: tuple | None = None
         self._bones: np.ndarray | None = None
-        self._rows: RowSet | None = None  # the extra rows of the last call
-        self._W: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.size = 0  # coarse vectors of the last call (0: none)
         self._Einv: np.ndarray | None = None
+        self._Ys = self._dY = np.zeros(0)
+        self._axes: list[int] = []
+        # For the extra rows of the last call: the rows, W as a gather, (S W)^T (K, n, R).
+        self._rows: RowSet | None = None
+        self._W: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._SWt = np.zeros(0)
 
-    def chains(self, rows: RowSet) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+    def chains(self, rows: RowSet) -> list[Chain]:
         """Held chains of ``rows``: (column over the frame's unknowns, frames, extra-row
         slots, coefficients) each, longest first, at most :data:`MAX_CHAINS`."""
         X = rows.X
@@ -86,14 +99,17 @@ class HeldChainCoarse:
         out.sort(key=lambda c: -len(c[1]))
         return out[:MAX_CHAINS]
 
-    def _coarse_matrix(self, chains, bones: np.ndarray) -> None:
+    def _coarse_matrix(self, chains: list[Chain], bones: np.ndarray) -> None:
         """For the chains (ordered by axis): Q^-1 t_c (cached per chain), and, when the set of
-        chains changed, E^-1, the stack Y (n, m, K) and its bone differences (n, B, K)."""
+        chains changed, E^-1 (None if E is not numerically SPD), Y and its bone differences."""
         n, m = self.n, self.m
         keys = tuple((c[0], int(c[1][0]), int(c[1][-1])) for c in chains)
         if keys == self._key and np.array_equal(bones, self._bones):
             return
-        if len(self._Y) > 4 * MAX_CHAINS:  # chains that came and went: keep the current ones
+        axis = np.array([k[0] % 3 for k in keys])
+        if np.any(np.diff(axis) < 0):
+            raise ValueError("held chains must be ordered by axis")
+        if len(self._Y) > 2 * MAX_CHAINS:  # chains that came and went: keep the current ones
             self._Y = {k: self._Y[k] for k in keys if k in self._Y}
         missing = [k for k in keys if k not in self._Y]
         for a in range(3):
@@ -107,22 +123,24 @@ class HeldChainCoarse:
             for i, k in enumerate(todo):
                 self._Y[k] = Y[:, :, i].copy()
         Ys = np.stack([self._Y[k] for k in keys], axis=-1)  # (n, m, K)
-        axis = np.array([k[0] % 3 for k in keys])
         E = np.stack([Ys[f0 : f1 + 1, col // 3].sum(axis=0) for col, f0, f1 in keys])
         E *= axis[:, None] == axis[None, :]  # no cross-axis terms in Q
         E = 0.5 * (E + E.T)
         try:  # SPD: distinct coordinates, Q^-1 SPD
             self._Einv = sla.cho_solve(sla.cho_factor(E), np.eye(len(keys)))
         except np.linalg.LinAlgError:  # only by round-off: solve without deflation
+            log.debug("held chains: the coarse matrix is not positive definite; no deflation")
             self._Einv = None
-        self._Ys, self._dY = Ys, Ys[:, bones[:, 0]] - Ys[:, bones[:, 1]]
-        self._axes = [np.searchsorted(axis, a) for a in range(4)]  # axis a: columns [a, a+1)
+        self._Ys = Ys
+        self._dY = np.ascontiguousarray(np.moveaxis(Ys[:, bones[:, 0]] - Ys[:, bones[:, 1]], 2, 0))
+        self._axes = [int(np.searchsorted(axis, a)) for a in range(4)]
         self._key, self._bones = keys, bones.copy()
 
     def deflation(self, rows: RowSet) -> Deflation | None:
         """The deflation of these rows' Schur system along their held chains (None: no
         chain). The chains, W and the extra rows' part of S W are reused while the extra rows
-        are those of the last call; the bone rows' part follows the directions every call."""
+        are those of the last call (the bones are the run's); the bone rows' part follows the
+        directions every call."""
         same = (
             self._rows is not None
             and rows.X is not None
@@ -131,20 +149,17 @@ class HeldChainCoarse:
             and np.array_equal(self._rows.X, rows.X)
         )
         if not same:
-            self._rows = None
+            self._rows, self._W = None, None
             if rows.X is not None:
                 self._rows = RowSet(rows.u, rows.bones, rows.X.copy(), rows.live.copy())
-            chains = self.chains(rows)
-            self.size = len(chains)
-            if not chains:
-                self._W = None
+            chains = sorted(self.chains(rows), key=lambda c: c[0] % 3)  # stable: longest first
+            if chains:
+                self._coarse_matrix(chains, rows.bones)
+            if not chains or self._Einv is None:
+                self.size = 0
                 return None
-            chains.sort(key=lambda c: c[0] % 3)  # stable: longest first within an axis
-            self._coarse_matrix(chains, rows.bones)
-            if self._Einv is None:
-                self._W = None
-                return None
-            n, B, K = self.n, rows.B, len(chains)
+            self.size = K = len(chains)
+            n, B = self.n, rows.B
             R = rows.live.shape[1]
             # W as a gather: row (flat over (n, R)), its chain, its weight 1 / coefficient.
             self._W = (
@@ -152,29 +167,30 @@ class HeldChainCoarse:
                 np.repeat(np.arange(K), [len(c[1]) for c in chains]),
                 np.concatenate([1.0 / c[3] for c in chains]),
             )
-            # S W = C Y on each chain's axis: extra rows X_a Y here, bone rows below.
-            self._SW = np.zeros((n, R, K))
+            # (S W)^T = (C Y)^T on each chain's axis: extra rows X_a Y here, bone rows below.
+            self._SWt = np.zeros((K, n, R))
             for a in range(3):
                 sl = slice(self._axes[a], self._axes[a + 1])
                 if sl.start < sl.stop:
-                    self._SW[:, B:, sl] = rows.X[:, :, a::3] @ self._Ys[:, :, sl]
-            self._SW[:, B:][~rows.live[:, B:]] = 0.0
+                    XY = rows.X[:, :, a::3] @ self._Ys[:, :, sl]  # (n, E, Ka)
+                    self._SWt[sl, :, B:] = np.moveaxis(XY, 2, 0)
+            self._SWt[:, :, B:] *= rows.live[None, :, B:]
         if self._W is None:
             return None
-        SW, B = self._SW, rows.B
         for a in range(3):  # bone rows: u_a (Y[child] - Y[parent])
             sl = slice(self._axes[a], self._axes[a + 1])
             if sl.start < sl.stop:
-                SW[:, :B, sl] = rows.u[:, :, a, None] * self._dY[:, :, sl]
-        SWt = np.ascontiguousarray(SW.reshape(-1, SW.shape[2]).T)
-        return Deflation(*self._W, SWt, self._Einv)
+                self._SWt[sl, :, : rows.B] = rows.u[None, :, :, a] * self._dY[sl]
+        K = len(self._SWt)
+        return Deflation(*self._W, self._SWt.reshape(K, -1), self._Einv)
 
 
 @dataclass
 class Deflation:
-    """Deflated conjugate gradients' data (Saad, Yeung, Erhel and Guyomarc'h 2000): the coarse
-    vectors W as a gather (``row``: flat index over (n, R); ``col``: its vector; ``val``: its
-    weight), ``SWt`` = (S W)^T (K, n R) and ``Einv`` = (W^T S W)^-1."""
+    """Deflated conjugate gradients' data (Saad, Yeung, Erhel and Guyomarc'h 2000) for a
+    Schur system over multipliers (n, R): the K coarse vectors W as a gather (``row``: flat
+    index over (n, R); ``col``: its vector; ``val``: its weight), ``SWt`` = (S W)^T (K, n R)
+    and ``Einv`` = (W^T S W)^-1 (K, K)."""
 
     row: np.ndarray
     col: np.ndarray
@@ -182,19 +198,22 @@ class Deflation:
     SWt: np.ndarray
     Einv: np.ndarray
 
-    def _W(self, a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    def _scatter(self, a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+        """W a (K,) as an array of ``shape``."""
         out = np.zeros(shape).ravel()
         out[self.row] = self.val * a[self.col]
         return out.reshape(shape)
 
     def start(self, x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """x + W E^-1 W^T r and its residual r - S W E^-1 W^T r: W^T r = 0 from then on."""
+        """x + W E^-1 W^T r and its residual r - S W E^-1 W^T r, for x and its residual r
+        (n, R): W^T r = 0 from then on."""
         K = len(self.Einv)
         a = self.Einv @ np.bincount(self.col, weights=self.val * r.ravel()[self.row], minlength=K)
-        return x + self._W(a, x.shape), r - (a @ self.SWt).reshape(r.shape)
+        return x + self._scatter(a, x.shape), r - (a @ self.SWt).reshape(r.shape)
 
     def correct(self, z: np.ndarray) -> np.ndarray:
-        """z - W E^-1 (S W)^T z: the search direction kept S-orthogonal to W."""
+        """z - W E^-1 (S W)^T z for a preconditioned residual z (n, R): the search direction
+        kept S-orthogonal to W."""
         zv = z.ravel().copy()
         zv[self.row] -= self.val * (self.Einv @ (self.SWt @ zv))[self.col]
         return zv.reshape(z.shape)

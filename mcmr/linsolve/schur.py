@@ -51,7 +51,8 @@ class SchurSolver:
                 f"{preconditioner!r}"
             )
         self.precond = PRECONDITIONERS[preconditioner]()
-        self.coarse = coarse
+        self.coarse = coarse  # deflation along held chains (self.deflator, from prepare)
+        self.deflator: HeldChainCoarse | None = None
         self.Q: sp.csr_matrix | None = None
         self.lam_prev: np.ndarray | None = None
         self.cg_iterations: list[int] = []
@@ -99,7 +100,7 @@ class SchurSolver:
                     "motion pinned by the energy alone): use solver.kind=banded"
                 ) from None
         self.precond.prepare(axes, self.factors, self.group, n, m)
-        self._coarse = (
+        self.deflator = (
             HeldChainCoarse(lambda a, V: _pbtrs(self.factors[self.group[a]], V)[0], n, m)
             if self.coarse
             else None
@@ -173,7 +174,7 @@ class SchurSolver:
 
         rowset = RowSet(u, bones, extra.A if E else None, live)
         prec = self._preconditioner(rowset)
-        defl = None if self._coarse is None else self._coarse.deflation(rowset)
+        defl = None if self.deflator is None else self.deflator.deflation(rowset)
         qc = self._qinv(c.reshape(n, s))
         b = np.where(live, (Cs @ qc.ravel()).reshape(n, R) - h, 0.0)
         lam = np.zeros((n, R))
@@ -219,7 +220,9 @@ class SchurSolver:
         return self._prec
 
 
-def _pcg(op, prec, b: np.ndarray, x: np.ndarray, rtol: float, defl: Deflation | None = None):
+def _pcg(
+    op, prec, b: np.ndarray, x: np.ndarray, rtol: float, defl: Deflation | None = None
+) -> tuple[np.ndarray, int, float]:
     """Preconditioned conjugate gradients from ``x``, deflated by ``defl`` if given (its start
     makes the residual orthogonal to the coarse vectors, its correction keeps the search
     directions S-orthogonal to them); returns (x, iterations, relative residual)."""

@@ -73,10 +73,12 @@ class SolverConfig:
         preconditioner: of the ``schur`` solver's conjugate gradients: 'pairs' (additive
             Schwarz over overlapping two-frame windows, exact blocks; default) or 'frame'
             (per-frame blocks with Q's own frame block; cheaper to build, more iterations).
-        coarse: the ``schur`` preconditioner's coarse correction along held chains (runs of
-            frames on which a row holds one coordinate of a joint: a planted foot's height), which
-            the frame windows cannot see (:mod:`mcmr.linsolve.coarse`). Changes the PCG
-            iterations only, never the solution beyond the PCG tolerance.
+        coarse: the ``schur`` solver's conjugate gradients deflated along held chains (runs of
+            frames on which a row holds one coordinate of a joint: a planted foot's height),
+            which the preconditioner's frame windows cannot see (:mod:`mcmr.linsolve.coarse`).
+            It changes the iterations, not the problem; where an inexact intermediate step
+            then tips an inequality row the other way, the final step can end on another
+            converged, stationary solution (docs/performance.md, session 14).
     """
 
     kind: str = "auto"
