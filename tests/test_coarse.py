@@ -80,7 +80,7 @@ def test_the_deflation_start_leaves_no_residual_on_the_coarse_vectors():
     B, E = lin.u.shape[1], extra.A.shape[1]
     R = B + E
     live = np.arange(R)[None, :] < (B + extra.count)[:, None]
-    defl = s.deflator.deflation(RowSet(lin.u, lin.bones, extra.A, live))
+    defl = s.deflator.deflation(RowSet(lin.u, lin.bones, extra.A, live), changed=True)
     He, _ = extra.sparse()
     # Rows in the solver's (frame, slot) order: bones then the frame's extra rows, padded.
     C = np.zeros((n * R, 3 * m * n))
@@ -210,11 +210,11 @@ def test_deflation_is_exact_on_every_call_with_chains_on_three_axes():
         u = np.random.default_rng(seed).normal(size=(n, B, 3))
         return BoneLinearisation(u / np.linalg.norm(u, axis=2, keepdims=True), bones, np.ones(B), m)
 
-    def check(L, extra, pad=0):
+    def check(L, extra, pad=0, changed=True):
         A = np.pad(extra.A, ((0, 0), (0, pad), (0, 0)))
         R = B + A.shape[1]
         live = np.arange(R)[None, :] < (B + extra.count)[:, None]
-        defl = s.deflator.deflation(RowSet(L.u, L.bones, A, live))
+        defl = s.deflator.deflation(RowSet(L.u, L.bones, A, live), changed)
         C = np.zeros((n * R, 3 * m * n))
         Hb = L.H.toarray()
         for f in range(n):
@@ -230,7 +230,7 @@ def test_deflation_is_exact_on_every_call_with_chains_on_three_axes():
     extra = FrameRows.from_rows(n, m, rows)
     d = check(lin(1), extra)
     assert s.deflator.size == 3 and sorted(np.bincount(d.col)) == [10, 11, 14]
-    check(lin(2), extra)  # same rows: the extra rows' part reused, the bones' recomputed
+    check(lin(2), extra, changed=False)  # the extra rows' part reused, the bones' recomputed
     check(lin(3), extra, pad=2)
     fewer = FrameRows.from_rows(n, m, [r for r in rows if not (r[0] == 5 and r[1][10])])
     d = check(lin(4), fewer)

@@ -70,8 +70,7 @@ class HeldChainCoarse:
         self._Einv: np.ndarray | None = None
         self._Ys = self._dY = np.zeros(0)
         self._axes: list[int] = []
-        # For the extra rows of the last call: the rows, W as a gather, (S W)^T (K, n, R).
-        self._rows: RowSet | None = None
+        # For the extra rows of the last call: W as a gather, (S W)^T (K, n, R).
         self._W: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._SWt = np.zeros(0)
 
@@ -136,22 +135,14 @@ class HeldChainCoarse:
         self._axes = [int(np.searchsorted(axis, a)) for a in range(4)]
         self._key, self._bones = keys, bones.copy()
 
-    def deflation(self, rows: RowSet) -> Deflation | None:
+    def deflation(self, rows: RowSet, changed: bool) -> Deflation | None:
         """The deflation of these rows' Schur system along their held chains (None: no
-        chain). The chains, W and the extra rows' part of S W are reused while the extra rows
-        are those of the last call (the bones are the run's); the bone rows' part follows the
-        directions every call."""
-        same = (
-            self._rows is not None
-            and rows.X is not None
-            and self._rows.X.shape == rows.X.shape
-            and np.array_equal(self._rows.live, rows.live)
-            and np.array_equal(self._rows.X, rows.X)
-        )
-        if not same:
-            self._rows, self._W = None, None
-            if rows.X is not None:
-                self._rows = RowSet(rows.u, rows.bones, rows.X.copy(), rows.live.copy())
+        chain). ``changed``: whether the extra rows (X, live) differ from the last call's
+        (True on the first); where they do not, the chains, W and the extra rows' part of S W
+        are reused (the bones are the run's). The bone rows' part follows the directions every
+        call."""
+        if changed:
+            self._W = None
             chains = sorted(self.chains(rows), key=lambda c: c[0] % 3)  # stable: longest first
             if chains:
                 self._coarse_matrix(chains, rows.bones)

@@ -113,6 +113,7 @@ class SchurSolver:
         self._prec_X: np.ndarray | None = None
         self._prec_age = 0
         self._rows_padded = 0
+        self.rows_changed = True  # the extra rows differ from the last call's (or are the first)
 
     def _qinv(self, v: np.ndarray) -> np.ndarray:
         """Q^-1 v for v (n, 3m) (frame, joint-major then axis); LAPACK pbtrs called directly
@@ -174,7 +175,7 @@ class SchurSolver:
 
         rowset = RowSet(u, bones, extra.A if E else None, live)
         prec = self._preconditioner(rowset)
-        defl = None if self.deflator is None else self.deflator.deflation(rowset)
+        defl = None if self.deflator is None else self.deflator.deflation(rowset, self.rows_changed)
         qc = self._qinv(c.reshape(n, s))
         b = np.where(live, (Cs @ qc.ravel()).reshape(n, R) - h, 0.0)
         lam = np.zeros((n, R))
@@ -199,18 +200,16 @@ class SchurSolver:
         come and go, and collision rows are re-linearised, a few frames at a time), so every
         frame's rows have passed the dependence test of a build."""
         live, X = rows.live, rows.X
-        full = (
-            self._prec_live is None
-            or self._prec_live.shape != live.shape
-            or self._prec_age >= REBUILD_EVERY
-        )
-        if full:
-            self._prec, self._prec_age = self.precond.build(rows), 0
-            self.builds += 1
-        else:
+        reshaped = self._prec_live is None or self._prec_live.shape != live.shape
+        if not reshaped:  # the frames whose extra rows changed since the last call
             differs = (self._prec_live != live).any(axis=1)
             if X is not None:
                 differs |= (self._prec_X != X).any(axis=(1, 2))
+        self.rows_changed = reshaped or bool(differs.any())
+        if reshaped or self._prec_age >= REBUILD_EVERY:
+            self._prec, self._prec_age = self.precond.build(rows), 0
+            self.builds += 1
+        else:
             changed = np.flatnonzero(differs)
             if len(changed):
                 self._prec = self.precond.build(rows, changed)
